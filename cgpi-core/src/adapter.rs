@@ -1,0 +1,312 @@
+//! The CGPI adapter: the identify–propose–verify–retain loop (`method.md` §1–§6).
+//!
+//! Owns: the retained state `(phi_t, omega_t)`, the verification memory, the
+//! pending decision and the counters, and the order in which the other
+//! modules are applied. Must not touch: the frozen backbone (it only ever
+//! sees its logits) or anything the adapter may not know (no oracle, no goal).
+//!
+//! Every public method either succeeds or returns a typed error having
+//! changed nothing: all checks run before the first write.
+
+use heapless::Vec;
+use serde::{Deserialize, Serialize};
+
+use crate::config::{Config, ConfigError, Protocol};
+use crate::credit::{self, CreditKind};
+use crate::memory::{MemoryEntry, VerificationMemory};
+use crate::optim::{optimizer_step, OptimizerState};
+use crate::policy::{evaluate, PolicyEval};
+use crate::proposal;
+use crate::report::{Counters, UpdateOutcome, UpdateReport};
+use crate::reranker::Params;
+use crate::retention::{self, Measurements};
+use crate::step::{
+    validate_outcome, validate_step, Candidate, CandidateKind, DecideError, ObserveError, Outcome,
+};
+
+/// The retained state: reranker parameters and optimiser state, which
+/// retention assigns together and rollback leaves together (`method.md` §3, §4).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RetainedState<const F: usize, const H: usize> {
+    pub params: Params<F, H>,
+    pub optimizer: OptimizerState<F, H>,
+}
+
+impl<const F: usize, const H: usize> RetainedState<F, H> {
+    /// `(phi0, fresh omega)`.
+    pub fn initial(seed: u64) -> Self {
+        RetainedState {
+            params: Params::initial(seed),
+            optimizer: OptimizerState::fresh(),
+        }
+    }
+}
+
+/// The adapted policy of one step, as returned by [`Adapter::decide`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Scores<const N: usize> {
+    /// `zt_j = z0_j + alpha tanh(r_phi(f_j))`, in candidate order.
+    pub logits: Vec<f32, N>,
+    /// `pit_j = softmax(zt)_j`.
+    pub probs: Vec<f32, N>,
+    /// `D(phi_t; s_t)`.
+    pub drift: f32,
+}
+
+/// The CGPI adapter with compile-time capacities: at most `N` candidates per
+/// step, `F` reranker features, `H` hidden units and `M` memory entries.
+///
+/// Plain data and `Clone`: a simulator can clone it for counterfactual rollouts.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Adapter<const N: usize, const F: usize, const H: usize, const M: usize> {
+    pub(crate) config: Config,
+    pub(crate) retained: RetainedState<F, H>,
+    pub(crate) memory: VerificationMemory<N, F, M>,
+    pub(crate) pending: Option<Vec<Candidate<F>, N>>,
+    pub(crate) counters: Counters,
+}
+
+impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, F, H, M> {
+    const DIMENSIONS_FIT: () = {
+        assert!(N >= 1 && N <= u8::MAX as usize, "N must be in 1..=255");
+        assert!(F >= 1, "F must be at least 1");
+        assert!(H >= 1, "H must be at least 1");
+        assert!(M >= 1 && M <= u16::MAX as usize, "M must be in 1..=65535");
+    };
+
+    /// A fresh adapter at `phi0` with an empty memory; checks every config field.
+    pub fn new(config: Config) -> Result<Self, ConfigError> {
+        let () = Self::DIMENSIONS_FIT;
+        config.validate(M)?;
+        Ok(Adapter {
+            config,
+            retained: RetainedState::initial(config.seed),
+            memory: VerificationMemory::new(),
+            pending: None,
+            counters: Counters::default(),
+        })
+    }
+
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// `(phi_t, omega_t)`.
+    pub fn retained(&self) -> &RetainedState<F, H> {
+        &self.retained
+    }
+
+    pub fn memory(&self) -> &VerificationMemory<N, F, M> {
+        &self.memory
+    }
+
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    /// The candidates of the decision awaiting its outcome, if any.
+    pub fn pending(&self) -> Option<&[Candidate<F>]> {
+        self.pending.as_deref()
+    }
+
+    /// Starts an episode (`method.md` §5). Drops an unfinished decision;
+    /// under `EpisodeReset` also returns to `phi0`, a fresh `omega` and an
+    /// empty memory.
+    pub fn begin_episode(&mut self) {
+        self.pending = None;
+        self.counters.episodes = self.counters.episodes.wrapping_add(1);
+        if self.config.protocol == Protocol::EpisodeReset {
+            self.retained = RetainedState::initial(self.config.seed);
+            self.memory.clear();
+        }
+    }
+
+    /// The adapted policy for a step under the retained parameters, without
+    /// recording it (no pending decision).
+    pub fn score(&self, candidates: &[Candidate<F>]) -> Result<Scores<N>, DecideError> {
+        validate_step::<N, F>(candidates)?;
+        let ev = self.evaluate_at(&self.retained.params, candidates);
+        let mut scores = Scores {
+            logits: Vec::new(),
+            probs: Vec::new(),
+            drift: ev.drift,
+        };
+        for (&z, &lp) in ev.logits().iter().zip(ev.log_pit()) {
+            // Cannot fail: at most N candidates were validated.
+            let _ = scores.logits.push(z);
+            let _ = scores.probs.push(libm::expf(lp));
+        }
+        Ok(scores)
+    }
+
+    /// Phase 1 (`method.md` §1): scores the offered candidates with the
+    /// adapted policy and remembers the step until [`Adapter::observe`].
+    /// A new `decide` replaces an unobserved one.
+    pub fn decide(&mut self, candidates: &[Candidate<F>]) -> Result<Scores<N>, DecideError> {
+        let scores = self.score(candidates)?;
+        let mut pending = Vec::new();
+        for c in candidates {
+            // Cannot fail: `score` checked `candidates.len() <= N`.
+            let _ = pending.push(*c);
+        }
+        self.pending = Some(pending);
+        self.counters.decisions = self.counters.decisions.wrapping_add(1);
+        Ok(scores)
+    }
+
+    /// Phase 2 (`method.md` §2–§4): credit for the executed action, at most
+    /// one proposal, its verification, retention or rollback, then insertion
+    /// into the verification memory.
+    pub fn observe(&mut self, outcome: &Outcome) -> Result<UpdateReport, ObserveError> {
+        let candidates = self
+            .pending
+            .as_deref()
+            .ok_or(ObserveError::NoPendingDecision)?;
+        let (kind, grounded) = validate_outcome(candidates, outcome)?;
+        // All checks passed: from here on nothing can fail.
+        let (report, verdict) = self.assess(
+            candidates,
+            usize::from(outcome.action),
+            kind,
+            grounded.as_ref(),
+        );
+        if let Some(candidate) = verdict {
+            self.retained = candidate;
+        }
+        if report.inserted {
+            if let Some(step) = self.pending.as_deref() {
+                let entry = MemoryEntry::new(step, outcome.action, report.clipped_credit);
+                let _evicted = self.memory.push(entry);
+            }
+        }
+        self.pending = None;
+        let report = UpdateReport {
+            memory_len: self.memory.len() as u16,
+            ..report
+        };
+        self.counters.record(&report);
+        Ok(report)
+    }
+
+    /// Everything `observe` computes, without writing: the report (memory
+    /// length still before insertion) and the candidate to retain, if any.
+    fn assess(
+        &self,
+        candidates: &[Candidate<F>],
+        action: usize,
+        kind: CandidateKind,
+        grounded: Option<&crate::step::Evidence>,
+    ) -> (UpdateReport, Option<RetainedState<F, H>>) {
+        let cfg = &self.config;
+        let current = self.evaluate_at(&self.retained.params, candidates);
+
+        // §2: credit.
+        let (credit_kind, credit, enabled) = match (kind, grounded) {
+            (CandidateKind::Move, Some(e)) => (
+                CreditKind::Movement,
+                self.movement_credit(candidates, &current, action, e),
+                cfg.ablation.movement_credit,
+            ),
+            _ => (
+                CreditKind::Stop,
+                credit::stop_credit(candidates, action, cfg.kappa, &cfg.evidence),
+                cfg.ablation.stop_credit,
+            ),
+        };
+        let clipped = credit::clip(credit, cfg.a_max);
+        let mut report = UpdateReport {
+            credit_kind,
+            credit,
+            clipped_credit: clipped,
+            drift: current.drift,
+            outcome: UpdateOutcome::Retained,
+            delta: None,
+            candidate_drift: None,
+            // §4: insertion depends on the credit only, never on the verdict.
+            inserted: enabled && libm::fabsf(credit) >= cfg.delta_a,
+            memory_len: self.memory.len() as u16,
+        };
+
+        // §3: proposal gate.
+        if let Err(reason) = proposal::gate(enabled, credit, current.drift, cfg) {
+            report.outcome = UpdateOutcome::Skipped(reason);
+            return (report, None);
+        }
+
+        // §3: one optimiser step on the proposal loss.
+        let grad = proposal::gradient(
+            &self.retained.params,
+            &current,
+            cfg,
+            candidates.iter().map(|c| &c.features),
+            action,
+            clipped,
+        );
+        let (params, optimizer) = optimizer_step(
+            &cfg.optimizer,
+            &self.retained.params,
+            &self.retained.optimizer,
+            &grad,
+        );
+        let candidate = RetainedState { params, optimizer };
+
+        // §4: verification, against the memory as it was before this step.
+        let finite = params.is_finite() && optimizer.is_finite();
+        let candidate_drift = if finite {
+            let drift = self.evaluate_at(&params, candidates).drift;
+            report.candidate_drift = Some(drift);
+            drift
+        } else {
+            f32::NAN
+        };
+        if retention::needs_delta(cfg, finite, self.memory.len()) {
+            let gain = self.memory.objective(&params, cfg.alpha)
+                - self.memory.objective(&self.retained.params, cfg.alpha);
+            report.delta = Some(gain);
+        }
+        let measured = Measurements {
+            finite,
+            memory_len: self.memory.len(),
+            delta: report.delta,
+            candidate_drift,
+        };
+        match retention::decide(cfg, &measured) {
+            Ok(()) => {
+                report.outcome = UpdateOutcome::Retained;
+                (report, Some(candidate))
+            }
+            Err(reason) => {
+                report.outcome = UpdateOutcome::RolledBack(reason);
+                (report, None)
+            }
+        }
+    }
+
+    /// Movement credit of the configured variant (`method.md` §2 table).
+    fn movement_credit(
+        &self,
+        candidates: &[Candidate<F>],
+        current: &PolicyEval<N, H>,
+        action: usize,
+        grounded: &crate::step::Evidence,
+    ) -> f32 {
+        let stats = &self.config.evidence;
+        let hypothesis = candidates
+            .get(action)
+            .map(|c| credit::normalise(&c.evidence, stats))
+            .unwrap_or([f32::NAN; crate::step::K]);
+        let e = credit::normalise(grounded, stats);
+        // A move was executed, so there is at least one movement candidate.
+        let b = credit::movement_reference(candidates, current.log_pi0(), stats)
+            .unwrap_or([0.0; crate::step::K]);
+        credit::movement_signal(self.config.signal, &hypothesis, &e, &b)
+    }
+
+    fn evaluate_at(&self, params: &Params<F, H>, candidates: &[Candidate<F>]) -> PolicyEval<N, H> {
+        evaluate(
+            params,
+            self.config.alpha,
+            candidates.iter().map(|c| (c.base_logit, &c.features)),
+        )
+    }
+}

@@ -1,0 +1,133 @@
+//! # cgpi-core: Credit-Guided Policy Improvement without a heap
+//!
+//! A frozen vision-language navigation backbone scores the candidate moves
+//! (plus STOP) at every step. CGPI adapts a tiny residual reranker on top of
+//! those scores at test time, without any reward, in an
+//! *identify – propose – verify – retain* loop. This crate is that loop,
+//! exactly as pinned down by `shared/spec/method.md` (cited below as §N),
+//! in `#![no_std]` Rust with no allocator and no `unsafe`, so the same code
+//! runs on a robot's Cortex-M4F companion microcontroller and on a desk.
+//!
+//! ## The two phases
+//!
+//! ```
+//! use cgpi_core::{Candidate, Config, Outcome, UpdateOutcome};
+//! use cgpi_core::profile::FirmwareAdapter;
+//!
+//! let mut adapter = FirmwareAdapter::new(Config::default()).unwrap();
+//! adapter.begin_episode();
+//! // Phase 1: the backbone's logits, reranker features and pre-action evidence.
+//! let step = [
+//!     Candidate::movement(1.2, [0.1; 8], [0.4, 0.3, 0.2, -0.1]),
+//!     Candidate::movement(0.7, [-0.3; 8], [-0.2, 0.0, 0.1, 0.3]),
+//!     Candidate::stop(-1.0, [0.0; 8], [-1.0, -1.0, -1.0, -1.0]),
+//! ];
+//! let scores = adapter.decide(&step).unwrap();
+//! assert_eq!(scores.probs.len(), 3);
+//! // Phase 2: the robot executed candidate 0; the next observation's evidence.
+//! let report = adapter.observe(&Outcome::moved(0, [0.9, 0.8, 0.6, 0.0])).unwrap();
+//! // The memory is still empty, so nothing can be verified yet.
+//! assert!(matches!(report.outcome, UpdateOutcome::RolledBack(_) | UpdateOutcome::Skipped(_)));
+//! ```
+//!
+//! ## Design
+//!
+//! **Capacity lives in the type.** `Adapter<N, F, H, M>` holds at most `N`
+//! candidates per step, `F` reranker features, `H` hidden units and `M`
+//! verification-memory entries; `K = 4` evidence views. Everything is a
+//! fixed-size array, a `heapless::Vec` or an `nalgebra` static matrix, so
+//! `size_of::<Adapter<..>>()` is the whole memory cost (see [`profile`]).
+//! Dimension limits are checked at compile time.
+//!
+//! **One module per concern, named after the paper.**
+//! [`step`] (the input and its validation), [`reranker`] (`r_phi`, §1),
+//! [`policy`] (`pi0`, `pit`, drift, §1), [`credit`] (§2), [`proposal`] (gate,
+//! loss and gradient, §3), [`optim`] (SGD and Adam, §3), [`memory`] (the
+//! verification memory and `J`, §4), [`retention`] (the ordered
+//! retain/rollback rules, §4), [`report`] (§6), [`adapter`] (the loop and the
+//! protocols of §5) and [`state`] (export, import, digest).
+//!
+//! **Retention is assignment, rollback is doing nothing.** A proposal is
+//! computed into a fresh `(phi+, omega+)` value from a borrowed snapshot of
+//! the retained state. Retention assigns it; rollback drops it. The retained
+//! state is never modified in place, so rollback is bit-exact by construction.
+//!
+//! **Bad input cannot hurt.** Every public operation validates its whole
+//! input before the first write and returns a typed, `Display`-able error
+//! ([`DecideError`], [`ObserveError`], [`ConfigError`], [`StateError`]); on
+//! error the adapter is bit-identical to before (its [`Adapter::digest`]
+//! does not change). Numerical trouble that valid input can still cause
+//! (an overflow to infinity, a NaN) is absorbed by the rules: every gate
+//! and retention comparison is written so that NaN fails it, and a
+//! non-finite candidate is rolled back with reason `NonFinite`.
+//! No code path panics; CI checks the crate builds for `thumbv7em-none-eabihf`.
+//!
+//! **Bit-identical everywhere.** All arithmetic is `f32` in a fixed order,
+//! every transcendental comes from `libm`, and Rust never fuses or reorders
+//! float operations, so the same inputs give the same bits on x86-64 and on
+//! a Cortex-M4F. The initial reranker comes from an integer PRNG
+//! ([`rng::SplitMix64`]).
+//!
+//! ## Where the spec left a choice
+//!
+//! * `J` of an empty memory is 0, so `Delta = 0` (reachable only with `warmup = 0`).
+//! * A non-finite candidate is rolled back before rule 1, so even
+//!   `DirectCommit` never retains a NaN.
+//! * When several gate conditions fail, the reason reported is the first of
+//!   `Disabled`, `WeakCredit`, `Drifted`.
+//! * `Delta` is computed only when rule 3 needs it; `D(phi+; s_t)` for every
+//!   finite candidate.
+//! * A `decide` while another decision is pending replaces it;
+//!   `begin_episode` drops it.
+//! * A candidate with `pit_j = 0` contributes 0 to the drift.
+//! * SGD leaves `omega` untouched; Adam's `b^t` is `libm::powf(b, t)`.
+
+#![no_std]
+#![deny(unsafe_code)]
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )
+)]
+
+pub mod adapter;
+pub mod config;
+pub mod credit;
+pub mod memory;
+pub mod optim;
+pub mod policy;
+pub mod proposal;
+pub mod report;
+pub mod reranker;
+pub mod retention;
+pub mod rng;
+pub mod state;
+pub mod step;
+
+pub use adapter::{Adapter, RetainedState, Scores};
+pub use config::{
+    Ablation, Config, ConfigError, ConfigField, EvidenceStats, Optimizer, Protocol, SignalVariant,
+};
+pub use credit::CreditKind;
+pub use proposal::SkipReason;
+pub use report::{Counters, UpdateOutcome, UpdateReport};
+pub use retention::RollbackReason;
+pub use state::{StateError, StateHeader, StatePart, STATE_MAGIC, STATE_VERSION};
+pub use step::{
+    Candidate, CandidateField, CandidateKind, DecideError, Evidence, ObserveError, Outcome, K,
+};
+
+/// The two dimension profiles the project builds and measures.
+pub mod profile {
+    use crate::Adapter;
+
+    /// Reference dimensions for benchmarks: N = 16, F = 16, H = 16, M = 64.
+    pub type ReferenceAdapter = Adapter<16, 16, 16, 64>;
+
+    /// Firmware profile for small Cortex-M4F parts: N = 8, F = 8, H = 8, M = 32.
+    pub type FirmwareAdapter = Adapter<8, 8, 8, 32>;
+}

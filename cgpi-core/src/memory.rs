@@ -1,0 +1,196 @@
+//! The verification memory `V` and the verification objective `J`
+//! (`method.md` §4, paper Eq. 7).
+//!
+//! Owns: a ring buffer of at most `M` credit-supported interactions, each
+//! holding the step's `(z0_j, f_j)`, the executed index and `Ahat`; and
+//! `J(phi) = (1/|V|) sum_i Ahat_i log pit_phi(a_i | s_i)`.
+//! Must not touch: the reranker; it only evaluates parameters it is given.
+//! Insertion policy (after the retention decision, only eligible
+//! interactions) belongs to the adapter.
+
+use heapless::Vec;
+use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
+
+use crate::policy::log_prob;
+use crate::reranker::Params;
+use crate::step::Candidate;
+
+/// What verification needs of one candidate: its base logit and features.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MemoryCandidate<const F: usize> {
+    pub base_logit: f32,
+    pub features: SVector<f32, F>,
+}
+
+/// One credit-supported interaction `(s_i, a_i, Ahat_i)`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MemoryEntry<const N: usize, const F: usize> {
+    pub candidates: Vec<MemoryCandidate<F>, N>,
+    pub action: u8,
+    pub clipped_credit: f32,
+}
+
+impl<const N: usize, const F: usize> MemoryEntry<N, F> {
+    /// The entry for a validated step (at most `N` candidates).
+    pub fn new(candidates: &[Candidate<F>], action: u8, clipped_credit: f32) -> Self {
+        let mut kept = Vec::new();
+        for c in candidates.iter().take(N) {
+            // Cannot fail: at most N pushes into a Vec of capacity N.
+            let _ = kept.push(MemoryCandidate {
+                base_logit: c.base_logit,
+                features: c.features,
+            });
+        }
+        MemoryEntry {
+            candidates: kept,
+            action,
+            clipped_credit,
+        }
+    }
+
+    fn pairs(&self) -> impl Iterator<Item = (f32, &SVector<f32, F>)> {
+        self.candidates.iter().map(|c| (c.base_logit, &c.features))
+    }
+
+    /// `log pit_phi(a_i | s_i)`.
+    pub fn log_prob<const H: usize>(&self, params: &Params<F, H>, alpha: f32) -> f32 {
+        log_prob::<N, F, H>(params, alpha, self.pairs(), usize::from(self.action))
+    }
+}
+
+/// Bounded ring buffer of capacity `M`; when full, the oldest entry is overwritten.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VerificationMemory<const N: usize, const F: usize, const M: usize> {
+    entries: Vec<MemoryEntry<N, F>, M>,
+    /// Index of the oldest entry once the buffer is full (0 before).
+    oldest: u16,
+}
+
+impl<const N: usize, const F: usize, const M: usize> Default for VerificationMemory<N, F, M> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const N: usize, const F: usize, const M: usize> VerificationMemory<N, F, M> {
+    const CAPACITY_FITS: () = assert!(M >= 1 && M <= u16::MAX as usize, "M must be in 1..=65535");
+
+    pub const fn new() -> Self {
+        let () = Self::CAPACITY_FITS;
+        VerificationMemory {
+            entries: Vec::new(),
+            oldest: 0,
+        }
+    }
+
+    /// `|V|`.
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// `M`.
+    pub const fn capacity(&self) -> usize {
+        M
+    }
+
+    pub fn clear(&mut self) {
+        self.entries.clear();
+        self.oldest = 0;
+    }
+
+    /// Appends `entry`; when full, overwrites the oldest and returns it.
+    pub fn push(&mut self, entry: MemoryEntry<N, F>) -> Option<MemoryEntry<N, F>> {
+        match self.entries.push(entry) {
+            Ok(()) => None,
+            Err(entry) => {
+                let slot = self.entries.get_mut(usize::from(self.oldest))?;
+                let evicted = core::mem::replace(slot, entry);
+                self.oldest = ((usize::from(self.oldest) + 1) % M) as u16;
+                Some(evicted)
+            }
+        }
+    }
+
+    /// Entries from the oldest to the newest.
+    pub fn iter(&self) -> impl Iterator<Item = &MemoryEntry<N, F>> {
+        let split = usize::from(self.oldest).min(self.entries.len());
+        let (newer, older) = self.entries.split_at(split);
+        older.iter().chain(newer)
+    }
+
+    /// `J(phi) = (1/|V|) sum_i Ahat_i log pit_phi(a_i | s_i)`, summed oldest
+    /// first; `J = 0` for an empty memory (so `Delta = 0`).
+    pub fn objective<const H: usize>(&self, params: &Params<F, H>, alpha: f32) -> f32 {
+        if self.entries.is_empty() {
+            return 0.0;
+        }
+        let sum = self.iter().fold(0.0f32, |s, e| {
+            s + e.clipped_credit * e.log_prob(params, alpha)
+        });
+        sum / self.entries.len() as f32
+    }
+
+    /// Structural invariants, for state import: ring index in range, each
+    /// entry non-empty with its action in range and finite numbers.
+    pub(crate) fn is_well_formed(&self) -> bool {
+        let ring_ok = if self.entries.len() < M {
+            self.oldest == 0
+        } else {
+            usize::from(self.oldest) < M
+        };
+        ring_ok
+            && self.entries.iter().all(|e| {
+                !e.candidates.is_empty()
+                    && usize::from(e.action) < e.candidates.len()
+                    && e.clipped_credit.is_finite()
+                    && e.candidates.iter().all(|c| {
+                        c.base_logit.is_finite() && c.features.iter().all(|x| x.is_finite())
+                    })
+            })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entry(tag: f32) -> MemoryEntry<2, 1> {
+        MemoryEntry::new(&[Candidate::<1>::movement(tag, [0.0], [0.0; 4])], 0, tag)
+    }
+
+    #[test]
+    fn ring_drops_the_oldest() {
+        let mut v = VerificationMemory::<2, 1, 3>::new();
+        for i in 0..3 {
+            assert!(v.push(entry(i as f32)).is_none());
+        }
+        let evicted = v.push(entry(3.0)).unwrap();
+        assert_eq!(evicted.clipped_credit, 0.0);
+        let order: [f32; 3] = core::array::from_fn(|i| v.iter().nth(i).unwrap().clipped_credit);
+        assert_eq!(order, [1.0, 2.0, 3.0]);
+        assert_eq!(v.len(), 3);
+        assert!(v.is_well_formed());
+    }
+
+    #[test]
+    fn objective_by_hand() {
+        // Two candidates with z0 = (0, ln 3) and r = 0: pit = (1/4, 3/4).
+        let c = [
+            Candidate::<1>::movement(0.0, [0.0], [0.0; 4]),
+            Candidate::<1>::movement(libm::logf(3.0), [0.0], [0.0; 4]),
+        ];
+        let mut v = VerificationMemory::<2, 1, 4>::new();
+        let p = Params::<1, 1>::zeros();
+        assert_eq!(v.objective(&p, 1.0), 0.0);
+        v.push(MemoryEntry::new(&c, 0, 1.0));
+        v.push(MemoryEntry::new(&c, 1, -0.5));
+        // J = (1 * ln(1/4) - 0.5 * ln(3/4)) / 2
+        let want = (libm::logf(0.25) - 0.5 * libm::logf(0.75)) / 2.0;
+        assert!((v.objective(&p, 1.0) - want).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,100 @@
+//! Update proposal (`method.md` §3, paper Eq. 5–6).
+//!
+//! Owns: the proposal gate, the proposal loss
+//! `L(phi) = -Ahat log pit(a) + lambda_KL D(phi; s) + lambda_reg ||phi||^2`
+//! and its analytic gradient. Must not touch: the retained state; a proposal
+//! is computed from a borrowed `phi_t` and returned by value.
+
+use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
+
+use crate::config::Config;
+use crate::policy::{evaluate, PolicyEval};
+use crate::reranker::Params;
+
+/// Why no candidate was proposed (`method.md` §6), checked in this order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SkipReason {
+    /// The credit kind of the executed action is switched off (ablation).
+    Disabled,
+    /// `|A| < delta_A` (or `A` is NaN).
+    WeakCredit,
+    /// `D(phi_t; s_t) > delta_KL` (or `D` is NaN).
+    Drifted,
+}
+
+impl SkipReason {
+    /// Position in the gate's order: `Disabled`, `WeakCredit`, `Drifted`.
+    pub fn index(self) -> usize {
+        match self {
+            SkipReason::Disabled => 0,
+            SkipReason::WeakCredit => 1,
+            SkipReason::Drifted => 2,
+        }
+    }
+}
+
+/// The proposal gate `m_prop` of paper Eq. 5, with the ablation switch first.
+///
+/// The comparisons are written negated so that a NaN credit or drift fails the gate.
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
+pub fn gate(enabled: bool, credit: f32, drift: f32, config: &Config) -> Result<(), SkipReason> {
+    if !enabled {
+        return Err(SkipReason::Disabled);
+    }
+    if !(libm::fabsf(credit) >= config.delta_a) {
+        return Err(SkipReason::WeakCredit);
+    }
+    if !(drift <= config.delta_kl) {
+        return Err(SkipReason::Drifted);
+    }
+    Ok(())
+}
+
+/// `L(phi)` of paper Eq. 6 for a state given as `(z0_j, f_j)` pairs.
+pub fn loss<'a, const N: usize, const F: usize, const H: usize>(
+    params: &Params<F, H>,
+    config: &Config,
+    candidates: impl Iterator<Item = (f32, &'a SVector<f32, F>)>,
+    action: usize,
+    clipped_credit: f32,
+) -> f32 {
+    let ev: PolicyEval<N, H> = evaluate(params, config.alpha, candidates);
+    let log_pa = ev.log_pit().get(action).copied().unwrap_or(f32::NAN);
+    -clipped_credit * log_pa
+        + config.lambda_kl * ev.drift
+        + config.lambda_reg * params.squared_norm()
+}
+
+/// `dL/dphi` (`method.md` §3), given the policy evaluated at `params`:
+///
+/// ```text
+/// dL/dzt_j = -Ahat (1[j = a] - pit_j) + lambda_KL pit_j (log pit_j - log pi0_j - D)
+/// dL/dr_j  = dL/dzt_j * alpha * (1 - tanh(r_j)^2)
+/// ```
+///
+/// back through the MLP, summed over candidates, plus `2 lambda_reg phi`.
+pub fn gradient<'a, const N: usize, const F: usize, const H: usize>(
+    params: &Params<F, H>,
+    ev: &PolicyEval<N, H>,
+    config: &Config,
+    features: impl Iterator<Item = &'a SVector<f32, F>>,
+    action: usize,
+    clipped_credit: f32,
+) -> Params<F, H> {
+    let mut grad = Params::zeros();
+    let per_candidate = ev
+        .log_pit()
+        .iter()
+        .zip(ev.log_pi0())
+        .zip(ev.tanh_r.iter().zip(ev.forward.iter()));
+    for (j, (f, ((&lpt, &lp0), (&t, fwd)))) in features.zip(per_candidate).enumerate() {
+        let p = libm::expf(lpt);
+        let indicator = if j == action { 1.0 } else { 0.0 };
+        let dz = -clipped_credit * (indicator - p) + config.lambda_kl * p * (lpt - lp0 - ev.drift);
+        let dr = dz * config.alpha * (1.0 - t * t);
+        params.accumulate_gradient(f, fwd, dr, &mut grad);
+    }
+    grad.add_scaled(2.0 * config.lambda_reg, params);
+    grad
+}

@@ -1,0 +1,154 @@
+//! The residual reranker `r_phi(f) = w2 . tanh(W1 f + b1) + b2` (`method.md` §1).
+//!
+//! Owns: the parameter tensors [`Params`], the seeded initial draw `phi0`,
+//! the forward pass and the backward pass for one candidate.
+//! Must not touch: policies, credit, or the optimiser; it knows nothing of
+//! what the gradient is for.
+
+use nalgebra::{SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+use crate::rng::SplitMix64;
+
+/// Reranker parameters `phi = (W1, b1, w2, b2)`, `W1: H x F`.
+///
+/// The same shape also holds a gradient and Adam's moments.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Params<const F: usize, const H: usize> {
+    pub w1: SMatrix<f32, H, F>,
+    pub b1: SVector<f32, H>,
+    pub w2: SVector<f32, H>,
+    pub b2: f32,
+}
+
+/// The activations of one forward pass, kept for the backward pass.
+#[derive(Clone, Copy, Debug)]
+pub struct Forward<const H: usize> {
+    /// `tanh(W1 f + b1)`.
+    pub hidden: SVector<f32, H>,
+    /// `r_phi(f)`.
+    pub r: f32,
+}
+
+impl<const F: usize, const H: usize> Params<F, H> {
+    /// Number of scalar parameters, `H*F + 2H + 1`.
+    pub const LEN: usize = H * F + 2 * H + 1;
+
+    /// All zeros (a zero gradient, fresh Adam moments).
+    pub fn zeros() -> Self {
+        Params {
+            w1: SMatrix::zeros(),
+            b1: SVector::zeros(),
+            w2: SVector::zeros(),
+            b2: 0.0,
+        }
+    }
+
+    /// `phi0` of `method.md` §1: `W1` uniform in `[-1/sqrt(F), 1/sqrt(F)]`
+    /// from SplitMix64(`seed`), drawn row by row (`W1[0][0], W1[0][1], ...`);
+    /// `b1 = 0`, `w2 = 0`, `b2 = 0`, so `r = 0` for every input.
+    pub fn initial(seed: u64) -> Self {
+        let bound = 1.0 / libm::sqrtf(F as f32);
+        let mut rng = SplitMix64::new(seed);
+        let mut p = Self::zeros();
+        for i in 0..H {
+            for j in 0..F {
+                if let Some(w) = p.w1.get_mut((i, j)) {
+                    *w = rng.next_symmetric_f32(bound);
+                }
+            }
+        }
+        p
+    }
+
+    /// Forward pass for one feature vector.
+    pub fn forward(&self, f: &SVector<f32, F>) -> Forward<H> {
+        let hidden = (self.w1 * f + self.b1).map(libm::tanhf);
+        let r = self.w2.dot(&hidden) + self.b2;
+        Forward { hidden, r }
+    }
+
+    /// Adds `dr * d r_phi(f) / d phi` to `grad` (backward pass of one candidate).
+    pub fn accumulate_gradient(
+        &self,
+        f: &SVector<f32, F>,
+        fwd: &Forward<H>,
+        dr: f32,
+        grad: &mut Params<F, H>,
+    ) {
+        grad.b2 += dr;
+        grad.w2.axpy(dr, &fwd.hidden, 1.0);
+        // d r / d u_i = w2_i * (1 - tanh(u_i)^2)
+        let du = self.w2.zip_map(&fwd.hidden, |w, h| dr * w * (1.0 - h * h));
+        grad.b1 += du;
+        grad.w1.ger(1.0, &du, f, 1.0);
+    }
+
+    /// The scalars in a fixed order: `W1` (column-major, nalgebra's storage),
+    /// `b1`, `w2`, `b2`.
+    pub fn parts(&self) -> [&[f32]; 4] {
+        [
+            self.w1.as_slice(),
+            self.b1.as_slice(),
+            self.w2.as_slice(),
+            core::slice::from_ref(&self.b2),
+        ]
+    }
+
+    /// Mutable view of [`Params::parts`].
+    pub fn parts_mut(&mut self) -> [&mut [f32]; 4] {
+        [
+            self.w1.as_mut_slice(),
+            self.b1.as_mut_slice(),
+            self.w2.as_mut_slice(),
+            core::slice::from_mut(&mut self.b2),
+        ]
+    }
+
+    /// Iterates over every scalar in [`Params::parts`] order.
+    pub fn iter(&self) -> impl Iterator<Item = &f32> {
+        let [a, b, c, d] = self.parts();
+        a.iter().chain(b).chain(c).chain(d)
+    }
+
+    /// `||phi||^2`, summed in [`Params::parts`] order.
+    pub fn squared_norm(&self) -> f32 {
+        self.iter().fold(0.0, |acc, &x| acc + x * x)
+    }
+
+    /// True when no parameter is NaN or infinite.
+    pub fn is_finite(&self) -> bool {
+        self.iter().all(|x| x.is_finite())
+    }
+
+    /// `self += scale * other`, scalar by scalar.
+    pub fn add_scaled(&mut self, scale: f32, other: &Params<F, H>) {
+        for (dst, src) in self.parts_mut().into_iter().zip(other.parts()) {
+            for (d, s) in dst.iter_mut().zip(src) {
+                *d += scale * s;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn initial_reranker_is_zero_everywhere() {
+        let p = Params::<5, 3>::initial(11);
+        let f = SVector::<f32, 5>::from([3.0, -1.0, 0.5, 100.0, -7.0]);
+        assert_eq!(p.forward(&f).r, 0.0);
+        assert!(p.w1.iter().all(|w| w.abs() <= 1.0 / libm::sqrtf(5.0)));
+        assert!(p.w1.iter().any(|&w| w != 0.0));
+        assert_eq!(Params::<5, 3>::LEN, 15 + 6 + 1);
+        assert_eq!(p.iter().count(), Params::<5, 3>::LEN);
+    }
+
+    #[test]
+    fn initial_draw_depends_on_seed_only() {
+        assert_eq!(Params::<4, 4>::initial(1), Params::<4, 4>::initial(1));
+        assert_ne!(Params::<4, 4>::initial(1), Params::<4, 4>::initial(2));
+    }
+}
