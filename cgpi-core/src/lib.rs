@@ -113,8 +113,11 @@ pub use config::{
     Ablation, Config, ConfigError, ConfigField, EvidenceStats, Optimizer, Protocol, SignalVariant,
 };
 pub use credit::CreditKind;
+pub use memory::{MemoryCandidate, MemoryEntry, VerificationMemory};
+pub use optim::OptimizerState;
 pub use proposal::SkipReason;
 pub use report::{Counters, UpdateOutcome, UpdateReport};
+pub use reranker::Params;
 pub use retention::RollbackReason;
 pub use state::{StateError, StateHeader, StatePart, STATE_MAGIC, STATE_VERSION};
 pub use step::{

@@ -1,0 +1,103 @@
+//! Seeded random step streams shared by the property tests.
+#![allow(dead_code)]
+
+use cgpi_core::{Adapter, Candidate, CandidateKind, Outcome, Params};
+
+/// A small deterministic PRNG for test inputs (xorshift64*).
+#[derive(Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    /// Uniform in [lo, hi).
+    pub fn uniform(&mut self, lo: f32, hi: f32) -> f32 {
+        let u = (self.next_u64() >> 40) as f32 / 16_777_216.0;
+        lo + (hi - lo) * u
+    }
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
+    }
+    pub fn chance(&mut self, p: f32) -> bool {
+        self.uniform(0.0, 1.0) < p
+    }
+}
+
+/// A random valid step of 1..=N candidates, STOP with probability `p_stop`
+/// (never the only candidate unless n = 1).
+pub fn random_step<const N: usize, const F: usize>(
+    rng: &mut Rng,
+    p_stop: f32,
+) -> Vec<Candidate<F>> {
+    let n = 1 + rng.below(N);
+    let stop_at = if rng.chance(p_stop) {
+        Some(rng.below(n))
+    } else {
+        None
+    };
+    (0..n)
+        .map(|j| {
+            let z0 = rng.uniform(-3.0, 3.0);
+            let f: [f32; F] = core::array::from_fn(|_| rng.uniform(-2.0, 2.0));
+            let h: [f32; 4] = core::array::from_fn(|_| rng.uniform(-1.5, 1.5));
+            if Some(j) == stop_at {
+                Candidate::stop(z0, f, h)
+            } else {
+                Candidate::movement(z0, f, h)
+            }
+        })
+        .collect()
+}
+
+/// A valid outcome for `step`: the argmax of `probs` with probability 1/2,
+/// otherwise a random candidate; grounded evidence for a move.
+pub fn random_outcome<const F: usize>(
+    rng: &mut Rng,
+    step: &[Candidate<F>],
+    probs: &[f32],
+) -> Outcome {
+    let a = if rng.chance(0.5) {
+        probs
+            .iter()
+            .enumerate()
+            .fold(
+                (0, f32::NEG_INFINITY),
+                |b, (i, &p)| if p > b.1 { (i, p) } else { b },
+            )
+            .0
+    } else {
+        rng.below(step.len())
+    };
+    match step[a].kind {
+        CandidateKind::Move => {
+            let e: [f32; 4] = core::array::from_fn(|_| rng.uniform(-2.0, 2.0));
+            Outcome::moved(a as u8, e)
+        }
+        CandidateKind::Stop => Outcome::stopped(a as u8),
+    }
+}
+
+/// Bit patterns of every parameter, for bit-exact comparisons (0.0 vs -0.0, NaN).
+pub fn param_bits<const F: usize, const H: usize>(p: &Params<F, H>) -> Vec<u32> {
+    p.iter().map(|x| x.to_bits()).collect()
+}
+
+/// Bit patterns of parameters and optimiser state.
+pub fn retained_bits<const N: usize, const F: usize, const H: usize, const M: usize>(
+    a: &Adapter<N, F, H, M>,
+) -> (Vec<u32>, u32, Vec<u32>, Vec<u32>) {
+    let r = a.retained();
+    (
+        param_bits(&r.params),
+        r.optimizer.step,
+        param_bits(&r.optimizer.m),
+        param_bits(&r.optimizer.v),
+    )
+}

@@ -1,0 +1,221 @@
+//! Configuration validation (every field) and state-blob errors.
+
+mod common;
+
+use cgpi_core::{Adapter, Config, ConfigField, Optimizer, StateError, StatePart, STATE_MAGIC};
+use common::{random_outcome, random_step, Rng};
+
+type A = Adapter<4, 3, 2, 5>;
+
+fn rejects(cfg: Config, field: ConfigField) {
+    let err = A::new(cfg).expect_err("invalid configuration accepted");
+    assert_eq!(err.field, field, "{err}");
+    // The message names the field.
+    let msg = err.to_string();
+    assert!(msg.contains(&field.to_string()), "{msg}");
+}
+
+#[test]
+fn default_config_is_valid() {
+    assert!(A::new(Config::default()).is_ok());
+}
+
+#[test]
+fn every_field_is_checked() {
+    let d = Config::default();
+    let adam = |lr: f32, beta1: f32, beta2: f32, eps: f32| Optimizer::Adam {
+        lr,
+        beta1,
+        beta2,
+        eps,
+    };
+    for bad in [0.0, -1.0, f32::NAN, f32::INFINITY] {
+        rejects(Config { alpha: bad, ..d }, ConfigField::Alpha);
+        rejects(Config { a_max: bad, ..d }, ConfigField::AMax);
+        rejects(
+            Config {
+                optimizer: Optimizer::Sgd { lr: bad },
+                ..d
+            },
+            ConfigField::LearningRate,
+        );
+        rejects(
+            Config {
+                optimizer: adam(bad, 0.9, 0.999, 1e-8),
+                ..d
+            },
+            ConfigField::LearningRate,
+        );
+        rejects(
+            Config {
+                optimizer: adam(0.1, 0.9, 0.999, bad),
+                ..d
+            },
+            ConfigField::AdamEps,
+        );
+        for k in 0..4 {
+            let mut e = d.evidence;
+            e.sigma[k] = bad;
+            rejects(
+                Config { evidence: e, ..d },
+                ConfigField::EvidenceSigma(k as u8),
+            );
+        }
+    }
+    for bad in [-1e-6, f32::NAN, f32::INFINITY] {
+        rejects(Config { delta_a: bad, ..d }, ConfigField::DeltaA);
+        rejects(Config { delta_kl: bad, ..d }, ConfigField::DeltaKl);
+        rejects(
+            Config {
+                delta_keep: bad,
+                ..d
+            },
+            ConfigField::DeltaKeep,
+        );
+        rejects(
+            Config {
+                lambda_kl: bad,
+                ..d
+            },
+            ConfigField::LambdaKl,
+        );
+        rejects(
+            Config {
+                lambda_reg: bad,
+                ..d
+            },
+            ConfigField::LambdaReg,
+        );
+        let mut e = d.evidence;
+        e.eps = bad;
+        rejects(Config { evidence: e, ..d }, ConfigField::EvidenceEps);
+    }
+    let mut e = d.evidence;
+    e.mu[2] = f32::NAN;
+    rejects(Config { evidence: e, ..d }, ConfigField::EvidenceMu(2));
+    for bad in [0.0, -0.5, 1.0001, f32::NAN] {
+        rejects(Config { kappa: bad, ..d }, ConfigField::Kappa);
+    }
+    assert!(A::new(Config { kappa: 1.0, ..d }).is_ok());
+    for bad in [-0.1, 1.0, 1.5, f32::NAN] {
+        rejects(
+            Config {
+                optimizer: adam(0.1, bad, 0.999, 1e-8),
+                ..d
+            },
+            ConfigField::Beta1,
+        );
+        rejects(
+            Config {
+                optimizer: adam(0.1, 0.9, bad, 1e-8),
+                ..d
+            },
+            ConfigField::Beta2,
+        );
+    }
+    assert!(A::new(Config {
+        optimizer: adam(0.1, 0.0, 0.0, 1e-8),
+        ..d
+    })
+    .is_ok());
+    rejects(Config { warmup: 6, ..d }, ConfigField::Warmup);
+    assert!(A::new(Config { warmup: 5, ..d }).is_ok());
+    assert!(A::new(Config { warmup: 0, ..d }).is_ok());
+}
+
+fn busy_adapter() -> A {
+    let mut rng = Rng::new(5);
+    let mut a = A::new(Config {
+        delta_a: 0.05,
+        warmup: 1,
+        ..Config::default()
+    })
+    .unwrap();
+    for _ in 0..20 {
+        let step = random_step::<4, 3>(&mut rng, 0.3);
+        let s = a.decide(&step).unwrap();
+        a.observe(&random_outcome(&mut rng, &step, &s.probs))
+            .unwrap();
+    }
+    a
+}
+
+#[test]
+fn state_blob_errors_are_typed_and_harmless() {
+    let a = busy_adapter();
+    let mut buf = vec![0u8; a.state_len()];
+    let blob = a.export_state(&mut buf).unwrap().to_vec();
+    assert_eq!(&blob[..4], &STATE_MAGIC);
+
+    let mut short = vec![0u8; blob.len() - 1];
+    assert_eq!(
+        a.export_state(&mut short),
+        Err(StateError::BufferTooSmall {
+            needed: blob.len() as u32
+        })
+    );
+
+    let mut target = busy_adapter();
+    let before = target.digest();
+    let mut check = |bytes: &[u8], want: StateError| {
+        assert_eq!(target.import_state(bytes), Err(want));
+        assert_eq!(target.digest(), before, "a failed import changed the state");
+    };
+    let mut bad = blob.clone();
+    bad[0] = b'X';
+    check(&bad, StateError::BadMagic);
+    let mut bad = blob.clone();
+    bad[4] = 9; // version varint
+    check(&bad, StateError::UnsupportedVersion { found: 9 });
+    let mut bad = blob.clone();
+    bad[5] = 5; // N, the first dimension varint
+    check(
+        &bad,
+        StateError::DimensionMismatch {
+            found: [5, 3, 2, 4, 5],
+            expected: [4, 3, 2, 4, 5],
+        },
+    );
+    for cut in [0, 3, 10, blob.len() / 2, blob.len() - 1] {
+        check(&blob[..cut], StateError::Decode);
+    }
+    let mut long = blob.clone();
+    long.push(0);
+    check(&long, StateError::TrailingBytes);
+
+    // A blob from another capacity profile is refused by dimension.
+    let other = Adapter::<5, 3, 2, 5>::new(Config::default()).unwrap();
+    let mut obuf = vec![0u8; other.state_len()];
+    let oblob = other.export_state(&mut obuf).unwrap().to_vec();
+    assert!(matches!(
+        A::from_state(&oblob),
+        Err(StateError::DimensionMismatch { .. })
+    ));
+
+    // Semantic corruption: a NaN parameter in an otherwise valid encoding.
+    // Find W1[0]'s bytes by encoding an adapter that differs only there.
+    let pos = find_first_param_offset(&blob, &a);
+    let mut nan = blob.clone();
+    nan[pos..pos + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    check(&nan, StateError::Corrupt(StatePart::Retained));
+
+    // And the good blob imports.
+    assert!(target.import_state(&blob).is_ok());
+    assert_eq!(target.digest(), a.digest());
+}
+
+/// Offset of W1[0] in the blob: the bytes of its f32 value, searched after the config.
+fn find_first_param_offset(blob: &[u8], a: &A) -> usize {
+    let w = a.retained().params.w1[(0, 0)].to_le_bytes();
+    blob.windows(4)
+        .position(|x| x == w)
+        .expect("W1[0] not found in the blob")
+}
+
+#[test]
+fn digest_separates_states() {
+    let a = busy_adapter();
+    let fresh = A::new(*a.config()).unwrap();
+    assert_ne!(a.digest(), fresh.digest());
+    assert_eq!(a.digest(), a.clone().digest());
+}
