@@ -39,6 +39,16 @@ fn row<const N: usize, const F: usize, const H: usize, const M: usize>(name: &st
 fn main() {
     row::<16, 16, 16, 64>("reference");
     row::<8, 8, 8, 32>("firmware");
+    use cgpi_core::wire::{request_frame_len, response_frame_len, state_blob_len};
+    println!(
+        "wire frames: reference request {} B, response {} B, state blob max {} B; firmware request {} B, response {} B, state blob max {} B",
+        request_frame_len::<16, 16>(),
+        response_frame_len::<16>(),
+        state_blob_len::<16, 16, 16, 64>(),
+        request_frame_len::<8, 8>(),
+        response_frame_len::<8>(),
+        state_blob_len::<8, 8, 8, 32>(),
+    );
     // The profiles are exactly these types.
     assert_eq!(
         size_of::<ReferenceAdapter>(),

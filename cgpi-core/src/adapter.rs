@@ -9,6 +9,7 @@
 //! changed nothing: all checks run before the first write.
 
 use heapless::Vec;
+use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{Config, ConfigError, Protocol};
@@ -26,7 +27,7 @@ use crate::step::{
 
 /// The retained state: reranker parameters and optimiser state, which
 /// retention assigns together and rollback leaves together (`method.md` §3, §4).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct RetainedState<const F: usize, const H: usize> {
     pub params: Params<F, H>,
     pub optimizer: OptimizerState<F, H>,
@@ -43,7 +44,7 @@ impl<const F: usize, const H: usize> RetainedState<F, H> {
 }
 
 /// The adapted policy of one step, as returned by [`Adapter::decide`].
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct Scores<const N: usize> {
     /// `zt_j = z0_j + alpha tanh(r_phi(f_j))`, in candidate order.
     pub logits: Vec<f32, N>,
@@ -57,7 +58,7 @@ pub struct Scores<const N: usize> {
 /// step, `F` reranker features, `H` hidden units and `M` memory entries.
 ///
 /// Plain data and `Clone`: a simulator can clone it for counterfactual rollouts.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct Adapter<const N: usize, const F: usize, const H: usize, const M: usize> {
     pub(crate) config: Config,
     pub(crate) retained: RetainedState<F, H>,

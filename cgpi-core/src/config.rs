@@ -10,12 +10,13 @@
 //! crate (firmware, host, simulator) takes them from [`Config::default`].
 
 use core::fmt;
+use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 use crate::step::K;
 
 /// Proposal signal of `method.md` §2 (paper Table 5).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum SignalVariant {
     /// `mean_k nrm(h_a)_k`: pre-action hypothesis, no reference.
     AbsoluteHypothesis,
@@ -28,7 +29,7 @@ pub enum SignalVariant {
 }
 
 /// Adaptation protocol of `method.md` §5.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum Protocol {
     /// `phi`, `omega` and the verification memory persist across episodes.
     Continual,
@@ -37,7 +38,7 @@ pub enum Protocol {
 }
 
 /// The optimiser that turns a proposal gradient into a candidate (`method.md` §3).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub enum Optimizer {
     /// `phi+ = phi - lr * g`.
     Sgd { lr: f32 },
@@ -52,7 +53,7 @@ pub enum Optimizer {
 
 /// Source-domain evidence statistics for `nrm(x)_k = (x_k - mu_k) / (sigma_k + eps)`
 /// (`method.md` §2, paper Eq. 3). Fixed for the whole deployment.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct EvidenceStats {
     pub mu: [f32; K],
     pub sigma: [f32; K],
@@ -60,7 +61,7 @@ pub struct EvidenceStats {
 }
 
 /// Ablation switches of the paper's Tables 6 and 7. All `true` is full CGPI.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub struct Ablation {
     /// `false` is `DirectCommit`: every proposed (finite) candidate is retained.
     pub verification: bool,
@@ -83,7 +84,7 @@ impl Ablation {
 }
 
 /// Every hyperparameter of `method.md` §1–§5.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct Config {
     /// Seed of the platform-independent PRNG that draws `W1` of `phi0` (§1).
     pub seed: u64,
@@ -150,7 +151,7 @@ impl Default for Config {
 
 /// The configuration field that failed validation. Each field has exactly one
 /// rule, printed by the `Display` impl of [`ConfigError`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum ConfigField {
     Alpha,
     EvidenceMu(u8),
@@ -217,7 +218,7 @@ impl fmt::Display for ConfigField {
 }
 
 /// An invalid configuration: the first field, in declaration order, that breaks its rule.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub struct ConfigError {
     pub field: ConfigField,
 }

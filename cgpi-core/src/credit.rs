@@ -5,13 +5,14 @@
 //! the clip. Must not touch: the reranker or the policy; credit is a
 //! function of the frozen policy `pi0` and the evidence only.
 
+use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{EvidenceStats, SignalVariant};
 use crate::step::{Candidate, CandidateKind, Evidence, K};
 
 /// Which credit an executed action produced.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum CreditKind {
     /// Movement credit (§2 table), gated by `movement_credit`.
     Movement,

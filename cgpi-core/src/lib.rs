@@ -107,6 +107,7 @@ pub mod retention;
 pub mod rng;
 pub mod state;
 pub mod step;
+pub mod wire;
 
 pub use adapter::{Adapter, RetainedState, Scores};
 pub use config::{

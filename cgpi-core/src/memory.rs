@@ -10,6 +10,7 @@
 
 use heapless::Vec;
 use nalgebra::SVector;
+use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 use crate::policy::log_prob;
@@ -17,14 +18,14 @@ use crate::reranker::Params;
 use crate::step::Candidate;
 
 /// What verification needs of one candidate: its base logit and features.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct MemoryCandidate<const F: usize> {
     pub base_logit: f32,
     pub features: SVector<f32, F>,
 }
 
 /// One credit-supported interaction `(s_i, a_i, Ahat_i)`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct MemoryEntry<const N: usize, const F: usize> {
     pub candidates: Vec<MemoryCandidate<F>, N>,
     pub action: u8,
@@ -60,7 +61,7 @@ impl<const N: usize, const F: usize> MemoryEntry<N, F> {
 }
 
 /// Bounded ring buffer of capacity `M`; when full, the oldest entry is overwritten.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct VerificationMemory<const N: usize, const F: usize, const M: usize> {
     entries: Vec<MemoryEntry<N, F>, M>,
     /// Index of the oldest entry once the buffer is full (0 before).

@@ -6,13 +6,14 @@
 //! returns `(phi+, omega+)` by value; whether it persists is decided by
 //! retention (§4), so rollback is simply not assigning the candidate.
 
+use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 use crate::config::Optimizer;
 use crate::reranker::Params;
 
 /// `omega`: Adam's step count and moments. SGD leaves it untouched.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct OptimizerState<const F: usize, const H: usize> {
     /// Adam's step count `t`.
     pub step: u32,

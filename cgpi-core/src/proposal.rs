@@ -6,6 +6,7 @@
 //! is computed from a borrowed `phi_t` and returned by value.
 
 use nalgebra::SVector;
+use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
@@ -13,7 +14,7 @@ use crate::policy::{evaluate, PolicyEval};
 use crate::reranker::Params;
 
 /// Why no candidate was proposed (`method.md` §6), checked in this order.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum SkipReason {
     /// The credit kind of the executed action is switched off (ablation).
     Disabled,

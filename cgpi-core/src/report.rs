@@ -3,6 +3,7 @@
 //! Owns: [`UpdateReport`], [`UpdateOutcome`], [`Counters`]. Plain data; the
 //! adapter fills them in.
 
+use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 use crate::credit::CreditKind;
@@ -10,7 +11,7 @@ use crate::proposal::SkipReason;
 use crate::retention::RollbackReason;
 
 /// What became of the interaction's proposal.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum UpdateOutcome {
     /// No candidate was proposed.
     Skipped(SkipReason),
@@ -27,7 +28,7 @@ impl UpdateOutcome {
 }
 
 /// The per-update report of `method.md` §6.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct UpdateReport {
     /// Movement or STOP credit.
     pub credit_kind: CreditKind,
@@ -52,7 +53,7 @@ pub struct UpdateReport {
 /// Running counts since the adapter was created (kept across episodes and
 /// part of the exported state). Rejected inputs are not counted here, so a
 /// rejected input leaves the state bit-identical; the firmware counts them.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub struct Counters {
     pub episodes: u32,
     pub decisions: u32,

@@ -6,6 +6,7 @@
 //! what the gradient is for.
 
 use nalgebra::{SMatrix, SVector};
+use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 use crate::rng::SplitMix64;
@@ -13,7 +14,7 @@ use crate::rng::SplitMix64;
 /// Reranker parameters `phi = (W1, b1, w2, b2)`, `W1: H x F`.
 ///
 /// The same shape also holds a gradient and Adam's moments.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct Params<const F: usize, const H: usize> {
     pub w1: SMatrix<f32, H, F>,
     pub b1: SVector<f32, H>,

@@ -3,12 +3,13 @@
 //! Owns: the ordered rules and their reasons. Must not touch: any state; the
 //! adapter applies the verdict (assigns the candidate or drops it).
 
+use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
 
 /// Why a proposed candidate was rolled back (`method.md` §4, §6).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum RollbackReason {
     /// A parameter or optimiser moment of the candidate is NaN or infinite.
     NonFinite,

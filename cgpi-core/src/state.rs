@@ -15,6 +15,7 @@
 //! 754 bytes, so the blob and its digest are the same on every target.
 
 use core::fmt;
+use postcard::experimental::max_size::MaxSize;
 use postcard::ser_flavors::Flavor;
 use serde::{Deserialize, Serialize};
 
@@ -28,7 +29,7 @@ pub const STATE_MAGIC: [u8; 4] = *b"CGPI";
 pub const STATE_VERSION: u16 = 1;
 
 /// The blob header: magic, format version and the adapter's capacities.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub struct StateHeader {
     pub magic: [u8; 4],
     pub version: u16,
@@ -37,7 +38,7 @@ pub struct StateHeader {
 }
 
 /// Which part of an imported state broke an invariant.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum StatePart {
     Retained,
     Memory,
@@ -45,7 +46,7 @@ pub enum StatePart {
 }
 
 /// Why a state could not be exported or imported.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum StateError {
     /// The output buffer is shorter than [`Adapter::state_len`].
     BufferTooSmall { needed: u32 },
@@ -121,6 +122,14 @@ impl Flavor for Count {
     }
 }
 
+/// 64-bit FNV-1a of a value's postcard encoding (the configuration digest
+/// of the wire protocol's `Info`).
+pub fn fnv1a<T: Serialize + ?Sized>(value: &T) -> u64 {
+    postcard::serialize_with_flavor(value, Fnv1a(FNV_OFFSET)).unwrap_or(0)
+}
+
+const FNV_OFFSET: u64 = 0xCBF2_9CE4_8422_2325;
+
 impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, F, H, M> {
     /// `[N, F, H, K, M]` as written in the header.
     pub const DIMS: [u16; 5] = [N as u16, F as u16, H as u16, K as u16, M as u16];
@@ -135,7 +144,12 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
 
     /// Length in bytes of the current state blob.
     pub fn state_len(&self) -> usize {
-        postcard::serialize_with_flavor(&(Self::header(), self), Count(0)).unwrap_or(0)
+        self.serialize_state_with(Count(0)).unwrap_or(0)
+    }
+
+    /// Streams the state blob into any postcard flavor (no buffer needed).
+    pub fn serialize_state_with<Fl: Flavor>(&self, flavor: Fl) -> postcard::Result<Fl::Output> {
+        postcard::serialize_with_flavor(&(Self::header(), self), flavor)
     }
 
     /// Writes the whole state (parameters, optimiser, memory, pending
@@ -155,8 +169,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
     /// A 64-bit FNV-1a digest of the state blob: equal digests mean, up to
     /// hash collisions, bit-identical adapters.
     pub fn digest(&self) -> u64 {
-        postcard::serialize_with_flavor(&(Self::header(), self), Fnv1a(0xCBF2_9CE4_8422_2325))
-            .unwrap_or(0)
+        self.serialize_state_with(Fnv1a(FNV_OFFSET)).unwrap_or(0)
     }
 
     /// Decodes and checks a state blob into a new adapter.

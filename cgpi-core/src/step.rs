@@ -7,6 +7,7 @@
 
 use core::fmt;
 use nalgebra::SVector;
+use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 /// Number of evidence views: Goal, Progress, Grounding, Risk (`method.md` §1).
@@ -16,14 +17,14 @@ pub const K: usize = 4;
 pub type Evidence = [f32; K];
 
 /// A candidate is a move to a neighbouring viewpoint or STOP (`method.md` §1).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum CandidateKind {
     Move,
     Stop,
 }
 
 /// One candidate action of a decision step (`method.md` §1 table).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct Candidate<const F: usize> {
     pub kind: CandidateKind,
     /// `z0_j`, the frozen backbone's logit.
@@ -57,7 +58,7 @@ impl<const F: usize> Candidate<F> {
 }
 
 /// What happened after the decision (`method.md` §2).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct Outcome {
     /// Index of the executed candidate in the step passed to `decide`.
     pub action: u8,
@@ -85,7 +86,7 @@ impl Outcome {
 }
 
 /// Which field of a candidate was not finite.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum CandidateField {
     BaseLogit,
     Features,
@@ -103,7 +104,7 @@ impl fmt::Display for CandidateField {
 }
 
 /// Why `decide` refused a step. The adapter is unchanged.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum DecideError {
     /// A step needs at least one candidate.
     NoCandidates,
@@ -138,7 +139,7 @@ impl core::error::Error for DecideError {}
 
 /// Why `observe` refused an outcome. The adapter is unchanged and the
 /// decision stays pending, so a corrected outcome can follow.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum ObserveError {
     /// `observe` without a pending `decide`.
     NoPendingDecision,

@@ -1,0 +1,254 @@
+//! The request and response messages of protocol version 1.
+//!
+//! Owns: the message types and error codes shared by the device service and
+//! every host client. Must not touch: behaviour; the service decides what a
+//! message does. Variant order is the wire tag: append, never reorder.
+
+use heapless::Vec;
+use postcard::experimental::max_size::MaxSize;
+use serde::{Deserialize, Serialize};
+
+use crate::adapter::Scores;
+use crate::config::{Config, ConfigError};
+use crate::report::UpdateReport;
+use crate::state::StateError;
+use crate::step::{Candidate, DecideError, ObserveError, Outcome};
+
+/// Version of this protocol; `Hello` must carry it.
+pub const PROTOCOL_VERSION: u16 = 1;
+
+/// State bytes carried by one `GetState` / `PutState` frame.
+pub const STATE_CHUNK: usize = 192;
+
+/// A request from the host. `seq` is echoed in the response; a request with
+/// the same `seq` as the previous one is answered from the device's cache
+/// and not applied again.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+pub struct Request<const N: usize, const F: usize> {
+    pub seq: u32,
+    pub body: RequestBody<N, F>,
+}
+
+/// What the host asks (tag = variant index).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+pub enum RequestBody<const N: usize, const F: usize> {
+    /// 0: handshake; answered with `Info`, or `UnsupportedProtocol`.
+    Hello { protocol: u16 },
+    /// 1: a fresh adapter under this configuration (`Ack`).
+    Configure(Config),
+    /// 2: `Adapter::begin_episode` (`Ack`).
+    BeginEpisode,
+    /// 3: `Adapter::decide` (`Scores`).
+    Decide(Vec<Candidate<F>, N>),
+    /// 4: `Adapter::observe` (`Update`).
+    Observe(Outcome),
+    /// 5: the state blob's bytes from `offset` (`StateChunk`).
+    GetState { offset: u32 },
+    /// 6: part of a state blob of `total` bytes, in order from offset 0;
+    /// the last chunk imports it (`Ack`).
+    PutState {
+        offset: u32,
+        total: u32,
+        chunk: Vec<u8, STATE_CHUNK>,
+    },
+    /// 7: a fresh adapter under the current configuration (`Ack`).
+    Reset,
+    /// 8: the device's counters (`Stats`).
+    Stats,
+}
+
+impl<const N: usize, const F: usize> RequestBody<N, F> {
+    /// Number of request variants; a larger tag is `UnknownMessage`.
+    pub const VARIANTS: u32 = 9;
+    /// Tag of `Decide`.
+    pub const DECIDE_TAG: u32 = 3;
+}
+
+/// A response from the device. `seq` is `None` only for a frame whose
+/// request could not be read (link errors).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+pub struct Response<const N: usize> {
+    pub seq: Option<u32>,
+    pub body: ResponseBody<N>,
+}
+
+/// What the device answers (tag = variant index).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+pub enum ResponseBody<const N: usize> {
+    /// 0: answer to `Hello`.
+    Info(Info),
+    /// 1: the request was applied.
+    Ack,
+    /// 2: answer to `Decide`.
+    Scores(Scores<N>),
+    /// 3: answer to `Observe`.
+    Update(UpdateReport),
+    /// 4: answer to `GetState`.
+    StateChunk {
+        offset: u32,
+        total: u32,
+        digest: u64,
+        chunk: Vec<u8, STATE_CHUNK>,
+    },
+    /// 5: answer to `Stats`.
+    Stats(Stats),
+    /// 6: the request failed; the adapter is unchanged.
+    Error(WireError),
+}
+
+/// The device's identity and capacities.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+pub struct Info {
+    pub protocol: u16,
+    /// Firmware version, `[major, minor, patch]`.
+    pub firmware: [u16; 3],
+    /// `[N, F, H, K, M]`.
+    pub dims: [u16; 5],
+    /// Longest request frame the device accepts (delimiter included).
+    pub max_request_frame: u32,
+    /// Longest response frame it sends.
+    pub max_response_frame: u32,
+    /// Digest of the current configuration (FNV-1a of its postcard bytes).
+    pub config_digest: u64,
+    /// `Adapter::digest` of the current state.
+    pub state_digest: u64,
+}
+
+/// Counters of the device since boot.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+pub struct Stats {
+    /// Frames whose COBS and CRC were valid.
+    pub frames_ok: u32,
+    /// Frames rejected at the link layer.
+    pub frames_bad: u32,
+    /// Requests answered from the cache (repeated `seq`).
+    pub duplicates: u32,
+    /// Error responses by [`ErrorKind`] code.
+    pub errors: [u32; ErrorKind::COUNT],
+    /// The adapter's counters.
+    pub decisions: u32,
+    pub observations: u32,
+    pub proposals: u32,
+    pub retained: u32,
+}
+
+/// Errors of the link layer: the frame itself is bad.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+pub enum LinkError {
+    /// Not a valid COBS block.
+    Cobs,
+    /// CRC-32 mismatch.
+    Crc,
+    /// Fewer than 5 decoded bytes (a payload needs at least a byte and the CRC).
+    TooShort,
+    /// Longer than the device's largest request frame.
+    Oversize,
+}
+
+/// State transfer errors of `PutState` / `GetState`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+pub enum TransferError {
+    /// A chunk did not start where the previous one ended.
+    OutOfOrder { expected: u32 },
+    /// The announced blob does not fit the device's staging buffer.
+    TooLarge { capacity: u32 },
+    /// `total` changed during a transfer, or chunks overran it.
+    Inconsistent,
+    /// `GetState` past the end of the blob.
+    BadOffset { total: u32 },
+}
+
+/// Errors of the request handler: the frame was fine, the request was not.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+pub enum HandlerError {
+    /// A request tag this device does not know.
+    UnknownMessage { tag: u32 },
+    /// The payload is not a valid encoding of a request.
+    Decode,
+    /// `Hello` with another protocol version.
+    UnsupportedProtocol { device: u16, host: u16 },
+    /// `Observe` without a pending `Decide`.
+    WrongPhase,
+    /// `Decide` refused by the adapter.
+    Decide(DecideError),
+    /// `Observe` refused by the adapter.
+    Observe(ObserveError),
+    /// `Configure` with an invalid configuration.
+    Config(ConfigError),
+    /// `PutState` with a blob the adapter refuses.
+    State(StateError),
+    /// State transfer out of order or too large.
+    Transfer(TransferError),
+}
+
+/// Every error a device can answer: link errors separated from handler errors.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+pub enum WireError {
+    Link(LinkError),
+    Handler(HandlerError),
+}
+
+/// Flat error codes, for the `Stats::errors` counters and for documentation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum ErrorKind {
+    Cobs = 0,
+    Crc = 1,
+    TooShort = 2,
+    Oversize = 3,
+    UnknownMessage = 4,
+    Decode = 5,
+    UnsupportedProtocol = 6,
+    WrongPhase = 7,
+    Decide = 8,
+    Observe = 9,
+    Config = 10,
+    State = 11,
+    Transfer = 12,
+}
+
+impl ErrorKind {
+    /// Number of error kinds.
+    pub const COUNT: usize = 13;
+}
+
+impl WireError {
+    /// The flat code of this error.
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            WireError::Link(LinkError::Cobs) => ErrorKind::Cobs,
+            WireError::Link(LinkError::Crc) => ErrorKind::Crc,
+            WireError::Link(LinkError::TooShort) => ErrorKind::TooShort,
+            WireError::Link(LinkError::Oversize) => ErrorKind::Oversize,
+            WireError::Handler(h) => match h {
+                HandlerError::UnknownMessage { .. } => ErrorKind::UnknownMessage,
+                HandlerError::Decode => ErrorKind::Decode,
+                HandlerError::UnsupportedProtocol { .. } => ErrorKind::UnsupportedProtocol,
+                HandlerError::WrongPhase => ErrorKind::WrongPhase,
+                HandlerError::Decide(_) => ErrorKind::Decide,
+                HandlerError::Observe(_) => ErrorKind::Observe,
+                HandlerError::Config(_) => ErrorKind::Config,
+                HandlerError::State(_) => ErrorKind::State,
+                HandlerError::Transfer(_) => ErrorKind::Transfer,
+            },
+        }
+    }
+}
+
+impl core::fmt::Display for WireError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            WireError::Link(e) => write!(f, "link error: {e:?}"),
+            WireError::Handler(HandlerError::Decide(e)) => write!(f, "decide refused: {e}"),
+            WireError::Handler(HandlerError::Observe(e)) => write!(f, "observe refused: {e}"),
+            WireError::Handler(HandlerError::Config(e)) => write!(f, "{e}"),
+            WireError::Handler(HandlerError::State(e)) => write!(f, "state refused: {e}"),
+            WireError::Handler(HandlerError::UnsupportedProtocol { device, host }) => {
+                write!(f, "device speaks protocol {device}, host {host}")
+            }
+            WireError::Handler(h) => write!(f, "request refused: {h:?}"),
+        }
+    }
+}
+
+impl core::error::Error for WireError {}

@@ -1,0 +1,422 @@
+//! The device side of the protocol: bytes in, response frames out.
+//!
+//! Owns: the adapter a device serves, the receive accumulator, the response
+//! cache for repeated sequence numbers, the state-transfer staging buffer and
+//! the device counters. The firmware runs it on a UART; host tests run it
+//! in process. Must not touch: any I/O. It never panics and answers every
+//! frame it can delimit, good or bad.
+//!
+//! Capacities are const parameters so that nothing is allocated: `RX` bytes
+//! for a request frame, `TX` for a response frame, `S` for a state blob.
+//! [`DeviceService::new`] refuses at compile time buffers smaller than the
+//! message types' maximum sizes.
+
+use heapless::Vec;
+use postcard::experimental::max_size::MaxSize;
+use postcard::ser_flavors::Flavor;
+
+use super::frame::{self, max_frame_len, Frame, FrameAccumulator};
+use super::message::*;
+use crate::adapter::Adapter;
+use crate::config::Config;
+use crate::state::{fnv1a, StateHeader};
+use crate::step::{DecideError, ObserveError};
+
+/// Largest request frame for capacities `N`, `F`.
+pub const fn request_frame_len<const N: usize, const F: usize>() -> usize {
+    max_frame_len::<Request<N, F>>()
+}
+
+/// Largest response frame for capacity `N`.
+pub const fn response_frame_len<const N: usize>() -> usize {
+    max_frame_len::<Response<N>>()
+}
+
+/// Largest state blob of an adapter.
+pub const fn state_blob_len<const N: usize, const F: usize, const H: usize, const M: usize>(
+) -> usize {
+    StateHeader::POSTCARD_MAX_SIZE + <Adapter<N, F, H, M> as MaxSize>::POSTCARD_MAX_SIZE
+}
+
+/// Collects bytes `[offset, offset + STATE_CHUNK)` of a serialisation.
+struct Window {
+    pos: usize,
+    offset: usize,
+    chunk: Vec<u8, STATE_CHUNK>,
+}
+
+impl Flavor for Window {
+    type Output = Window;
+    fn try_push(&mut self, data: u8) -> postcard::Result<()> {
+        if self.pos >= self.offset {
+            // Full: the rest is counted but not kept.
+            let _ = self.chunk.push(data);
+        }
+        self.pos += 1;
+        Ok(())
+    }
+    fn finalize(self) -> postcard::Result<Window> {
+        Ok(self)
+    }
+}
+
+/// Everything but the receive buffer, so that a frame borrowed from the
+/// accumulator can be handled while the rest is mutated.
+struct Handler<
+    const N: usize,
+    const F: usize,
+    const H: usize,
+    const M: usize,
+    const TX: usize,
+    const S: usize,
+> {
+    adapter: Adapter<N, F, H, M>,
+    firmware: [u16; 3],
+    max_request_frame: u32,
+    stats: Stats,
+    /// Response to the last request with a known `seq`.
+    cached_seq: Option<u32>,
+    cache: [u8; TX],
+    cache_len: usize,
+    /// Response to a frame that could not be read (not cached).
+    out: [u8; TX],
+    scratch: [u8; TX],
+    staging: Vec<u8, S>,
+    staging_total: u32,
+}
+
+/// The device service with its buffers. See the module docs.
+pub struct DeviceService<
+    const N: usize,
+    const F: usize,
+    const H: usize,
+    const M: usize,
+    const RX: usize,
+    const TX: usize,
+    const S: usize,
+> {
+    rx: FrameAccumulator<RX>,
+    handler: Handler<N, F, H, M, TX, S>,
+}
+
+impl<
+        const N: usize,
+        const F: usize,
+        const H: usize,
+        const M: usize,
+        const RX: usize,
+        const TX: usize,
+        const S: usize,
+    > DeviceService<N, F, H, M, RX, TX, S>
+{
+    const BUFFERS_FIT: () = {
+        assert!(
+            RX >= request_frame_len::<N, F>(),
+            "RX is smaller than the largest request frame"
+        );
+        assert!(
+            TX >= response_frame_len::<N>(),
+            "TX is smaller than the largest response frame"
+        );
+        assert!(
+            S >= state_blob_len::<N, F, H, M>(),
+            "S is smaller than the largest state blob"
+        );
+    };
+
+    /// A service around `adapter`; `firmware` is reported in `Info`.
+    pub fn new(adapter: Adapter<N, F, H, M>, firmware: [u16; 3]) -> Self {
+        let () = Self::BUFFERS_FIT;
+        DeviceService {
+            rx: FrameAccumulator::new(),
+            handler: Handler {
+                adapter,
+                firmware,
+                max_request_frame: RX as u32,
+                stats: Stats::default(),
+                cached_seq: None,
+                cache: [0; TX],
+                cache_len: 0,
+                out: [0; TX],
+                scratch: [0; TX],
+                staging: Vec::new(),
+                staging_total: 0,
+            },
+        }
+    }
+
+    /// The adapter being served.
+    pub fn adapter(&self) -> &Adapter<N, F, H, M> {
+        &self.handler.adapter
+    }
+
+    /// The device counters.
+    pub fn stats(&self) -> Stats {
+        self.handler.stats()
+    }
+
+    /// Takes one received byte; returns a response frame to send when the
+    /// byte completed a request frame.
+    pub fn receive(&mut self, byte: u8) -> Option<&[u8]> {
+        let frame = self.rx.push(byte)?;
+        Some(self.handler.handle(frame))
+    }
+
+    /// Feeds `bytes` and hands every response frame to `send`.
+    pub fn receive_all(&mut self, bytes: &[u8], mut send: impl FnMut(&[u8])) {
+        for &b in bytes {
+            if let Some(frame) = self.receive(b) {
+                send(frame);
+            }
+        }
+    }
+}
+
+/// Reads the leading varints `seq` and `tag` of a request payload.
+fn peek(body: &[u8]) -> (Option<u32>, Option<u32>, &[u8]) {
+    match postcard::take_from_bytes::<u32>(body) {
+        Err(_) => (None, None, &[]),
+        Ok((seq, rest)) => match postcard::take_from_bytes::<u32>(rest) {
+            Err(_) => (Some(seq), None, &[]),
+            Ok((tag, rest)) => (Some(seq), Some(tag), rest),
+        },
+    }
+}
+
+impl<
+        const N: usize,
+        const F: usize,
+        const H: usize,
+        const M: usize,
+        const TX: usize,
+        const S: usize,
+    > Handler<N, F, H, M, TX, S>
+{
+    fn stats(&self) -> Stats {
+        let c = self.adapter.counters();
+        Stats {
+            decisions: c.decisions,
+            observations: c.observations,
+            proposals: c.proposals,
+            retained: c.retained,
+            ..self.stats
+        }
+    }
+
+    fn count_error(&mut self, e: &WireError) {
+        if let Some(n) = self.stats.errors.get_mut(e.kind() as usize) {
+            *n = n.wrapping_add(1);
+        }
+    }
+
+    /// Encodes a response into `out` (uncached) and returns it.
+    fn reply_uncached(&mut self, seq: Option<u32>, body: ResponseBody<N>) -> &[u8] {
+        if let ResponseBody::Error(e) = &body {
+            self.count_error(e);
+        }
+        let msg = Response { seq, body };
+        match frame::encode(&msg, &mut self.scratch, &mut self.out) {
+            Ok(f) => f,
+            // Cannot happen: TX >= the largest response frame (checked at compile time).
+            Err(_) => &[],
+        }
+    }
+
+    /// Encodes a response into the cache for `seq` and returns it.
+    fn reply_cached(&mut self, seq: u32, body: ResponseBody<N>) -> &[u8] {
+        if let ResponseBody::Error(e) = &body {
+            self.count_error(e);
+        }
+        let msg = Response {
+            seq: Some(seq),
+            body,
+        };
+        self.cache_len = frame::encode(&msg, &mut self.scratch, &mut self.cache)
+            .map(|f| f.len())
+            .unwrap_or(0);
+        self.cached_seq = Some(seq);
+        self.cache.get(..self.cache_len).unwrap_or(&[])
+    }
+
+    fn handle(&mut self, frame: Frame<'_>) -> &[u8] {
+        match frame {
+            Frame::Bad { error, prefix } => {
+                self.stats.frames_bad = self.stats.frames_bad.wrapping_add(1);
+                // An overlong Decide is named by its candidate count when the
+                // kept prefix shows it (no CRC covers it; only the error code
+                // depends on it, and nothing is applied).
+                if error == LinkError::Oversize {
+                    if let (Some(seq), Some(RequestBody::<N, F>::DECIDE_TAG), rest) = peek(prefix) {
+                        if let Ok((given, _)) = postcard::take_from_bytes::<u32>(rest) {
+                            if given as usize > N {
+                                let e = self.too_many(given);
+                                return self.reply_uncached(Some(seq), e);
+                            }
+                        }
+                    }
+                }
+                self.reply_uncached(None, ResponseBody::Error(WireError::Link(error)))
+            }
+            Frame::Payload(body) => {
+                self.stats.frames_ok = self.stats.frames_ok.wrapping_add(1);
+                let (seq, tag, rest) = peek(body);
+                let Some(seq) = seq else {
+                    return self.reply_uncached(
+                        None,
+                        ResponseBody::Error(WireError::Handler(HandlerError::Decode)),
+                    );
+                };
+                if self.cached_seq == Some(seq) {
+                    self.stats.duplicates = self.stats.duplicates.wrapping_add(1);
+                    return self.cache.get(..self.cache_len).unwrap_or(&[]);
+                }
+                let response = match frame::decode::<Request<N, F>>(body) {
+                    Ok(req) => self.dispatch(req.body),
+                    Err(_) => match tag {
+                        Some(t) if t >= RequestBody::<N, F>::VARIANTS => {
+                            ResponseBody::Error(WireError::Handler(HandlerError::UnknownMessage {
+                                tag: t,
+                            }))
+                        }
+                        Some(RequestBody::<N, F>::DECIDE_TAG) => {
+                            match postcard::take_from_bytes::<u32>(rest) {
+                                Ok((given, _)) if given as usize > N => self.too_many(given),
+                                _ => ResponseBody::Error(WireError::Handler(HandlerError::Decode)),
+                            }
+                        }
+                        _ => ResponseBody::Error(WireError::Handler(HandlerError::Decode)),
+                    },
+                };
+                self.reply_cached(seq, response)
+            }
+        }
+    }
+
+    fn too_many(&self, given: u32) -> ResponseBody<N> {
+        ResponseBody::Error(WireError::Handler(HandlerError::Decide(
+            DecideError::TooManyCandidates {
+                given: u16::try_from(given).unwrap_or(u16::MAX),
+                capacity: N as u16,
+            },
+        )))
+    }
+
+    fn info(&self) -> Info {
+        Info {
+            protocol: PROTOCOL_VERSION,
+            firmware: self.firmware,
+            dims: Adapter::<N, F, H, M>::DIMS,
+            max_request_frame: self.max_request_frame,
+            max_response_frame: TX as u32,
+            config_digest: fnv1a(self.adapter.config()),
+            state_digest: self.adapter.digest(),
+        }
+    }
+
+    fn fresh(&mut self, config: Config) -> ResponseBody<N> {
+        match Adapter::new(config) {
+            Ok(a) => {
+                self.adapter = a;
+                self.staging.clear();
+                ResponseBody::Ack
+            }
+            Err(e) => ResponseBody::Error(WireError::Handler(HandlerError::Config(e))),
+        }
+    }
+
+    fn dispatch(&mut self, body: RequestBody<N, F>) -> ResponseBody<N> {
+        let handler_error = |e| ResponseBody::Error(WireError::Handler(e));
+        match body {
+            RequestBody::Hello { protocol } if protocol == PROTOCOL_VERSION => {
+                ResponseBody::Info(self.info())
+            }
+            RequestBody::Hello { protocol } => handler_error(HandlerError::UnsupportedProtocol {
+                device: PROTOCOL_VERSION,
+                host: protocol,
+            }),
+            RequestBody::Configure(config) => self.fresh(config),
+            RequestBody::Reset => {
+                let config = *self.adapter.config();
+                self.fresh(config)
+            }
+            RequestBody::BeginEpisode => {
+                self.adapter.begin_episode();
+                ResponseBody::Ack
+            }
+            RequestBody::Decide(candidates) => match self.adapter.decide(&candidates) {
+                Ok(scores) => ResponseBody::Scores(scores),
+                Err(e) => handler_error(HandlerError::Decide(e)),
+            },
+            RequestBody::Observe(outcome) => match self.adapter.observe(&outcome) {
+                Ok(report) => ResponseBody::Update(report),
+                Err(ObserveError::NoPendingDecision) => handler_error(HandlerError::WrongPhase),
+                Err(e) => handler_error(HandlerError::Observe(e)),
+            },
+            RequestBody::GetState { offset } => self.get_state(offset),
+            RequestBody::PutState {
+                offset,
+                total,
+                chunk,
+            } => self.put_state(offset, total, &chunk),
+            RequestBody::Stats => ResponseBody::Stats(self.stats()),
+        }
+    }
+
+    fn get_state(&self, offset: u32) -> ResponseBody<N> {
+        let total = self.adapter.state_len() as u32;
+        if offset > total {
+            return ResponseBody::Error(WireError::Handler(HandlerError::Transfer(
+                TransferError::BadOffset { total },
+            )));
+        }
+        let window = Window {
+            pos: 0,
+            offset: offset as usize,
+            chunk: Vec::new(),
+        };
+        let chunk = self
+            .adapter
+            .serialize_state_with(window)
+            .map(|w| w.chunk)
+            .unwrap_or_default();
+        ResponseBody::StateChunk {
+            offset,
+            total,
+            digest: self.adapter.digest(),
+            chunk,
+        }
+    }
+
+    fn put_state(&mut self, offset: u32, total: u32, chunk: &[u8]) -> ResponseBody<N> {
+        let transfer = |e| ResponseBody::Error(WireError::Handler(HandlerError::Transfer(e)));
+        if total as usize > S {
+            return transfer(TransferError::TooLarge { capacity: S as u32 });
+        }
+        if offset == 0 {
+            self.staging.clear();
+            self.staging_total = total;
+        }
+        if offset as usize != self.staging.len() {
+            return transfer(TransferError::OutOfOrder {
+                expected: self.staging.len() as u32,
+            });
+        }
+        if total != self.staging_total || self.staging.len() + chunk.len() > total as usize {
+            self.staging.clear();
+            return transfer(TransferError::Inconsistent);
+        }
+        if self.staging.extend_from_slice(chunk).is_err() {
+            self.staging.clear();
+            return transfer(TransferError::Inconsistent);
+        }
+        if self.staging.len() < total as usize {
+            return ResponseBody::Ack;
+        }
+        let result = self.adapter.import_state(&self.staging);
+        self.staging.clear();
+        match result {
+            Ok(()) => ResponseBody::Ack,
+            Err(e) => ResponseBody::Error(WireError::Handler(HandlerError::State(e))),
+        }
+    }
+}

@@ -1,0 +1,575 @@
+//! The wire protocol: golden bytes, framing edge cases, and the device
+//! service in process (every error kind answered, state never touched).
+
+mod common;
+
+use cgpi_core::wire::frame::{self, Frame};
+use cgpi_core::wire::*;
+use cgpi_core::{Adapter, Candidate, Config, DecideError, ObserveError, Outcome};
+use common::{random_outcome, random_step, Rng};
+
+const N: usize = 8;
+const F: usize = 8;
+const H: usize = 8;
+const M: usize = 32;
+const RX: usize = request_frame_len::<N, F>();
+const TX: usize = response_frame_len::<N>();
+const S: usize = state_blob_len::<N, F, H, M>();
+type Service = DeviceService<N, F, H, M, RX, TX, S>;
+
+/// Bitwise CRC-32/ISO-HDLC, independent of the `crc` crate.
+fn crc32_bitwise(bytes: &[u8]) -> u32 {
+    let mut crc = 0xFFFF_FFFFu32;
+    for &b in bytes {
+        crc ^= u32::from(b);
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xEDB8_8320
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+fn encode<T: serde::Serialize>(msg: &T) -> Vec<u8> {
+    let mut scratch = [0u8; 2048];
+    let mut out = [0u8; 2048];
+    frame::encode(msg, &mut scratch, &mut out).unwrap().to_vec()
+}
+
+fn hex(b: &[u8]) -> String {
+    b.iter()
+        .map(|x| format!("{x:02x}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+#[test]
+fn crc_is_the_zlib_crc32() {
+    assert_eq!(CRC.checksum(b"123456789"), 0xCBF4_3926);
+    assert_eq!(crc32_bitwise(b"123456789"), 0xCBF4_3926);
+}
+
+#[test]
+fn golden_frames() {
+    // Hello { protocol: 1 }, seq 1: payload 01 00 01, CRC-32 le, COBS, 00.
+    let hello = Request::<N, F> {
+        seq: 1,
+        body: RequestBody::Hello { protocol: 1 },
+    };
+    let crc = crc32_bitwise(&[0x01, 0x00, 0x01]).to_le_bytes();
+    assert_eq!(crc, [0xb3, 0x83, 0x84, 0x89]);
+    // COBS: [01] 00 -> 02 01; [01 b3 83 84 89] end -> 06 01 b3 83 84 89; delimiter.
+    assert_eq!(hex(&encode(&hello)), "02 01 06 01 b3 83 84 89 00");
+
+    // Ack for seq 300: Some(300) = 01 ac 02, tag 1.
+    let ack = Response::<N> {
+        seq: Some(300),
+        body: ResponseBody::Ack,
+    };
+    assert_eq!(hex(&encode(&ack)), "09 01 ac 02 01 69 4e ab 0c 00");
+
+    // A link error answer: seq None = 00, Error = 6, Link = 0, Crc = 1.
+    let err = Response::<N> {
+        seq: None,
+        body: ResponseBody::Error(WireError::Link(LinkError::Crc)),
+    };
+    assert_eq!(hex(&encode(&err)), "01 02 06 06 01 38 93 ce 52 00");
+
+    // Observe(moved 2, e = (1, 0, -1, 0.5)), seq 7.
+    let obs = Request::<N, F> {
+        seq: 7,
+        body: RequestBody::Observe(Outcome::moved(2, [1.0, 0.0, -1.0, 0.5])),
+    };
+    assert_eq!(
+        hex(&encode(&obs)),
+        // raw: 07 04 02 01 | 00 00 80 3f | 00 00 00 00 | 00 00 80 bf | 00 00 00 3f | crc
+        "05 07 04 02 01 01 03 80 3f 01 01 01 01 01 03 80 bf 01 01 06 3f e4 e1 b0 1c 00"
+    );
+
+    // Decide with one STOP candidate, seq 2, F = 2 for brevity.
+    let dec = Request::<2, 2> {
+        seq: 2,
+        body: RequestBody::Decide(
+            heapless::Vec::from_slice(&[Candidate::stop(0.5, [1.0, -2.0], [0.0; 4])]).unwrap(),
+        ),
+    };
+    assert_eq!(
+        hex(&encode(&dec)),
+        // raw: 02 03 01 | 01 (Stop) | 00 00 00 3f | 00 00 80 3f  00 00 00 c0 | 16 x 00 | crc
+        "05 02 03 01 01 01 01 02 3f 01 03 80 3f 01 01 02 c0 01 01 01 01 01 01 01 01 01 01 01 01 01 01 01 05 83 0a fc 5f 00"
+    );
+}
+
+#[test]
+fn every_golden_frame_carries_an_independently_checked_crc() {
+    let msgs: Vec<Vec<u8>> = vec![
+        encode(&Request::<N, F> {
+            seq: 99,
+            body: RequestBody::Stats,
+        }),
+        encode(&Response::<N> {
+            seq: Some(5),
+            body: ResponseBody::Ack,
+        }),
+    ];
+    for f in msgs {
+        let mut raw = f[..f.len() - 1].to_vec();
+        let n = cgpi_core::wire::cobs::decode_in_place(&mut raw).unwrap();
+        let (body, crc) = raw[..n].split_at(n - 4);
+        assert_eq!(crc32_bitwise(body).to_le_bytes(), crc);
+    }
+}
+
+#[test]
+fn accumulator_handles_chunking_garbage_and_resync() {
+    let good = encode(&Request::<N, F> {
+        seq: 3,
+        body: RequestBody::BeginEpisode,
+    });
+    let mut acc = FrameAccumulator::<64>::new();
+    // Byte by byte, after garbage that ends in a delimiter.
+    let mut stream = vec![0x13, 0x37, 0x00, 0x00];
+    stream.extend_from_slice(&good);
+    let mut frames = Vec::new();
+    for b in stream {
+        if let Some(f) = acc.push(b) {
+            frames.push(format!("{f:?}"));
+        }
+    }
+    assert_eq!(frames.len(), 2, "{frames:?}");
+    assert!(frames[0].contains("Bad"));
+    assert!(frames[1].starts_with("Payload"));
+    // Oversize: dropped up to the next delimiter, then back in sync.
+    let mut acc = FrameAccumulator::<8>::new();
+    let mut results = Vec::new();
+    for b in [1u8; 20]
+        .iter()
+        .copied()
+        .chain([0])
+        .chain(encode(&Request::<N, F> {
+            seq: 1,
+            body: RequestBody::Stats,
+        }))
+    {
+        if let Some(f) = acc.push(b) {
+            results.push(matches!(
+                f,
+                Frame::Bad {
+                    error: LinkError::Oversize,
+                    ..
+                }
+            ));
+        }
+    }
+    assert_eq!(results, vec![true, false]);
+}
+
+/// Sends one request frame to the service and decodes the single response.
+fn call(svc: &mut Service, bytes: &[u8]) -> Response<N> {
+    let mut out = Vec::new();
+    svc.receive_all(bytes, |f| out.push(f.to_vec()));
+    assert_eq!(out.len(), 1, "expected exactly one response frame");
+    decode_response(&out[0])
+}
+
+fn decode_response(f: &[u8]) -> Response<N> {
+    let mut raw = f[..f.len() - 1].to_vec();
+    let n = cgpi_core::wire::cobs::decode_in_place(&mut raw).unwrap();
+    let body = frame::check_crc(&raw[..n]).unwrap();
+    frame::decode(body).unwrap()
+}
+
+fn req(seq: u32, body: RequestBody<N, F>) -> Vec<u8> {
+    encode(&Request { seq, body })
+}
+
+fn step_vec(c: &[Candidate<F>]) -> heapless::Vec<Candidate<F>, N> {
+    heapless::Vec::from_slice(c).unwrap()
+}
+
+fn handler_error(r: &Response<N>) -> Option<HandlerError> {
+    match r.body {
+        ResponseBody::Error(WireError::Handler(h)) => Some(h),
+        _ => None,
+    }
+}
+
+#[test]
+fn service_matches_the_core_and_refuses_bad_requests() {
+    let cfg = Config {
+        delta_a: 0.05,
+        warmup: 2,
+        ..Config::default()
+    };
+    let mut svc = Service::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
+    let mut local = Adapter::<N, F, H, M>::new(cfg).unwrap();
+    let seq = std::cell::Cell::new(0u32);
+    let next = || {
+        seq.set(seq.get() + 1);
+        seq.get()
+    };
+
+    let r = call(
+        &mut svc,
+        &req(
+            next(),
+            RequestBody::Hello {
+                protocol: PROTOCOL_VERSION,
+            },
+        ),
+    );
+    let ResponseBody::Info(info) = r.body else {
+        panic!("{r:?}")
+    };
+    assert_eq!(info.dims, [8, 8, 8, 4, 32]);
+    assert_eq!(info.max_request_frame as usize, RX);
+    let r = call(&mut svc, &req(next(), RequestBody::Hello { protocol: 99 }));
+    assert_eq!(
+        handler_error(&r),
+        Some(HandlerError::UnsupportedProtocol {
+            device: 1,
+            host: 99
+        })
+    );
+    assert_eq!(
+        call(&mut svc, &req(next(), RequestBody::Configure(cfg))).body,
+        ResponseBody::Ack
+    );
+    assert_eq!(svc.adapter().digest(), local.digest());
+
+    let mut rng = Rng::new(77);
+    let mut kinds_seen = std::collections::BTreeSet::new();
+    for i in 0..200 {
+        if i % 20 == 0 {
+            assert_eq!(
+                call(&mut svc, &req(next(), RequestBody::BeginEpisode)).body,
+                ResponseBody::Ack
+            );
+            local.begin_episode();
+        }
+        let step = random_step::<N, F>(&mut rng, 0.3);
+        let s = seq.get() + 1;
+        let r = call(&mut svc, &req(next(), RequestBody::Decide(step_vec(&step))));
+        let want = local.decide(&step).unwrap();
+        assert_eq!(r.seq, Some(s));
+        assert_eq!(r.body, ResponseBody::Scores(want.clone()));
+        let o = random_outcome(&mut rng, &step, &want.probs);
+        let frame = req(next(), RequestBody::Observe(o));
+        let r = call(&mut svc, &frame);
+        let want = local.observe(&o).unwrap();
+        assert_eq!(r.body, ResponseBody::Update(want));
+        kinds_seen.insert(format!("{:?}", want.outcome));
+        // A retry of the same frame is answered from the cache, not applied.
+        let digest = svc.adapter().digest();
+        let again = call(&mut svc, &frame);
+        assert_eq!(again, r);
+        assert_eq!(svc.adapter().digest(), digest);
+        assert_eq!(svc.adapter().digest(), local.digest());
+    }
+    assert!(kinds_seen.len() >= 3, "{kinds_seen:?}");
+
+    // Every malformed request: its error, and the state does not change.
+    let digest = svc.adapter().digest();
+    let mut errors = 0;
+    let mut check = |svc: &mut Service, bytes: &[u8], expect: &dyn Fn(&Response<N>) -> bool| {
+        let r = call(svc, bytes);
+        assert!(expect(&r), "unexpected response {r:?}");
+        assert_eq!(svc.adapter().digest(), digest);
+        errors += 1;
+    };
+    let observe_first = req(next(), RequestBody::Observe(Outcome::stopped(0)));
+    check(&mut svc, &observe_first, &|r| {
+        handler_error(r) == Some(HandlerError::WrongPhase)
+    });
+    let mut nan = random_step::<N, F>(&mut rng, 0.0);
+    nan[0].features[3] = f32::NAN;
+    check(
+        &mut svc,
+        &req(next(), RequestBody::Decide(step_vec(&nan))),
+        &|r| {
+            matches!(
+                handler_error(r),
+                Some(HandlerError::Decide(DecideError::NonFinite { .. }))
+            )
+        },
+    );
+    let mut inf = random_step::<N, F>(&mut rng, 0.0);
+    inf[0].base_logit = f32::INFINITY;
+    check(
+        &mut svc,
+        &req(next(), RequestBody::Decide(step_vec(&inf))),
+        &|r| {
+            matches!(
+                handler_error(r),
+                Some(HandlerError::Decide(DecideError::NonFinite { .. }))
+            )
+        },
+    );
+    let two_stops = [
+        Candidate::stop(0.0, [0.0; F], [0.0; 4]),
+        Candidate::stop(1.0, [0.0; F], [0.0; 4]),
+    ];
+    check(
+        &mut svc,
+        &req(next(), RequestBody::Decide(step_vec(&two_stops))),
+        &|r| handler_error(r) == Some(HandlerError::Decide(DecideError::MultipleStops)),
+    );
+    check(
+        &mut svc,
+        &req(next(), RequestBody::Decide(heapless::Vec::new())),
+        &|r| handler_error(r) == Some(HandlerError::Decide(DecideError::NoCandidates)),
+    );
+    // Too many candidates: encoded with a wider message type.
+    let many: Vec<Candidate<F>> = (0..N + 1)
+        .map(|_| Candidate::movement(0.0, [0.0; F], [0.0; 4]))
+        .collect();
+    let wide = encode(&Request::<{ N + 1 }, F> {
+        seq: next(),
+        body: RequestBody::Decide(heapless::Vec::from_slice(&many).unwrap()),
+    });
+    check(&mut svc, &wide, &|r| {
+        handler_error(r)
+            == Some(HandlerError::Decide(DecideError::TooManyCandidates {
+                given: 9,
+                capacity: 8,
+            }))
+    });
+    // Unknown tag: a valid frame whose payload is seq 5, tag 42.
+    let payload = [0x05u8, 0x2A];
+    let mut raw = payload.to_vec();
+    raw.extend_from_slice(&CRC.checksum(&payload).to_le_bytes());
+    let mut enc = [0u8; 32];
+    let n = cgpi_core::wire::cobs::encode(&raw, &mut enc).unwrap();
+    let mut unknown = enc[..n].to_vec();
+    unknown.push(0);
+    check(&mut svc, &unknown, &|r| {
+        handler_error(r) == Some(HandlerError::UnknownMessage { tag: 42 })
+    });
+    // A pending decision, then bad outcomes.
+    let step = random_step::<N, F>(&mut rng, 1.0);
+    let r = call(&mut svc, &req(next(), RequestBody::Decide(step_vec(&step))));
+    assert!(matches!(r.body, ResponseBody::Scores(_)));
+    let digest = svc.adapter().digest();
+    let stop = step
+        .iter()
+        .position(|c| c.kind == cgpi_core::CandidateKind::Stop)
+        .unwrap() as u8;
+    for (o, want) in [
+        (
+            Outcome::moved(stop, [0.0; 4]),
+            ObserveError::UnexpectedGroundedEvidence,
+        ),
+        (
+            Outcome::stopped(200),
+            ObserveError::ActionOutOfRange {
+                action: 200,
+                candidates: step.len() as u8,
+            },
+        ),
+    ] {
+        let r = call(&mut svc, &req(next(), RequestBody::Observe(o)));
+        assert_eq!(handler_error(&r), Some(HandlerError::Observe(want)));
+        assert_eq!(svc.adapter().digest(), digest);
+    }
+    // Link errors: CRC flip, truncated, garbage, oversize.
+    let mut flipped = req(next(), RequestBody::Stats);
+    flipped[3] ^= 0x10;
+    let r = call(&mut svc, &flipped);
+    assert!(
+        matches!(r.body, ResponseBody::Error(WireError::Link(_))) && r.seq.is_none(),
+        "{r:?}"
+    );
+    let full = req(next(), RequestBody::Stats);
+    let mut truncated = full[..full.len() / 2].to_vec();
+    truncated.push(0);
+    let r = call(&mut svc, &truncated);
+    assert!(
+        matches!(r.body, ResponseBody::Error(WireError::Link(_))),
+        "{r:?}"
+    );
+    let r = call(&mut svc, &[0x02, 0x05, 0x00]);
+    assert_eq!(
+        r.body,
+        ResponseBody::Error(WireError::Link(LinkError::TooShort))
+    );
+    let mut oversize = vec![0x07u8; RX + 10];
+    oversize.push(0);
+    let r = call(&mut svc, &oversize);
+    assert_eq!(
+        r.body,
+        ResponseBody::Error(WireError::Link(LinkError::Oversize))
+    );
+    assert_eq!(svc.adapter().digest(), digest);
+
+    // Stats counted all of it.
+    let r = call(&mut svc, &req(next(), RequestBody::Stats));
+    let ResponseBody::Stats(st) = r.body else {
+        panic!()
+    };
+    assert!(st.frames_bad >= 4 && st.duplicates == 200, "{st:?}");
+    assert!(st.errors[ErrorKind::Decide as usize] >= 5);
+    assert!(st.errors[ErrorKind::WrongPhase as usize] == 1);
+    assert!(st.errors[ErrorKind::UnknownMessage as usize] == 1);
+    assert!(errors >= 7);
+}
+
+#[test]
+fn state_transfer_round_trips_in_chunks() {
+    let cfg = Config {
+        delta_a: 0.05,
+        warmup: 1,
+        ..Config::default()
+    };
+    let mut src = Adapter::<N, F, H, M>::new(cfg).unwrap();
+    let mut rng = Rng::new(4);
+    for _ in 0..50 {
+        let step = random_step::<N, F>(&mut rng, 0.2);
+        let s = src.decide(&step).unwrap();
+        src.observe(&random_outcome(&mut rng, &step, &s.probs))
+            .unwrap();
+    }
+    let mut device = Service::new(src.clone(), [0, 1, 0]);
+    // GetState in chunks reassembles the exact blob.
+    let mut blob = Vec::new();
+    let mut seq = 10;
+    loop {
+        seq += 1;
+        let r = call(
+            &mut device,
+            &req(
+                seq,
+                RequestBody::GetState {
+                    offset: blob.len() as u32,
+                },
+            ),
+        );
+        let ResponseBody::StateChunk {
+            total,
+            digest,
+            chunk,
+            ..
+        } = r.body
+        else {
+            panic!("{r:?}")
+        };
+        assert_eq!(digest, src.digest());
+        blob.extend_from_slice(&chunk);
+        if blob.len() as u32 >= total {
+            break;
+        }
+    }
+    let mut expect = vec![0u8; src.state_len()];
+    assert_eq!(blob, src.export_state(&mut expect).unwrap());
+    seq += 1;
+    let r = call(
+        &mut device,
+        &req(
+            seq,
+            RequestBody::GetState {
+                offset: blob.len() as u32 + 1,
+            },
+        ),
+    );
+    assert!(matches!(
+        handler_error(&r),
+        Some(HandlerError::Transfer(TransferError::BadOffset { .. }))
+    ));
+
+    // PutState into a fresh device imports it.
+    let mut other = Service::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
+    let before = other.adapter().digest();
+    let total = blob.len() as u32;
+    // Out of order first: refused, nothing changes.
+    seq += 1;
+    let chunk = heapless::Vec::from_slice(&blob[..STATE_CHUNK]).unwrap();
+    let r = call(
+        &mut other,
+        &req(
+            seq,
+            RequestBody::PutState {
+                offset: 5,
+                total,
+                chunk,
+            },
+        ),
+    );
+    assert_eq!(
+        handler_error(&r),
+        Some(HandlerError::Transfer(TransferError::OutOfOrder {
+            expected: 0
+        }))
+    );
+    // A corrupt blob (bad magic) is refused at the end, nothing changes.
+    let mut bad = blob.clone();
+    bad[0] = b'X';
+    for (i, part) in bad.chunks(STATE_CHUNK).enumerate() {
+        seq += 1;
+        let chunk = heapless::Vec::from_slice(part).unwrap();
+        let r = call(
+            &mut other,
+            &req(
+                seq,
+                RequestBody::PutState {
+                    offset: (i * STATE_CHUNK) as u32,
+                    total,
+                    chunk,
+                },
+            ),
+        );
+        if (i + 1) * STATE_CHUNK >= bad.len() {
+            assert!(
+                matches!(handler_error(&r), Some(HandlerError::State(_))),
+                "{r:?}"
+            );
+        } else {
+            assert_eq!(r.body, ResponseBody::Ack);
+        }
+    }
+    assert_eq!(other.adapter().digest(), before);
+    for (i, part) in blob.chunks(STATE_CHUNK).enumerate() {
+        seq += 1;
+        let chunk = heapless::Vec::from_slice(part).unwrap();
+        let r = call(
+            &mut other,
+            &req(
+                seq,
+                RequestBody::PutState {
+                    offset: (i * STATE_CHUNK) as u32,
+                    total,
+                    chunk,
+                },
+            ),
+        );
+        assert_eq!(r.body, ResponseBody::Ack);
+    }
+    assert_eq!(other.adapter().digest(), src.digest());
+    seq += 1;
+    let r = call(
+        &mut other,
+        &req(
+            seq,
+            RequestBody::PutState {
+                offset: 0,
+                total: S as u32 + 1,
+                chunk: heapless::Vec::new(),
+            },
+        ),
+    );
+    assert!(matches!(
+        handler_error(&r),
+        Some(HandlerError::Transfer(TransferError::TooLarge { .. }))
+    ));
+    // Reset returns to phi0 under the same configuration.
+    seq += 1;
+    assert_eq!(
+        call(&mut other, &req(seq, RequestBody::Reset)).body,
+        ResponseBody::Ack
+    );
+    assert_eq!(
+        other.adapter().digest(),
+        Adapter::<N, F, H, M>::new(cfg).unwrap().digest()
+    );
+}
