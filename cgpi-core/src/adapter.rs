@@ -88,6 +88,19 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         })
     }
 
+    /// Returns to a fresh adapter under `config`, in place (no second copy
+    /// of the adapter on the stack, which matters on a microcontroller).
+    /// On error nothing changes.
+    pub fn reconfigure(&mut self, config: Config) -> Result<(), ConfigError> {
+        config.validate(M)?;
+        self.config = config;
+        self.retained = RetainedState::initial(config.seed);
+        self.memory.clear();
+        self.pending = None;
+        self.counters = Counters::default();
+        Ok(())
+    }
+
     pub fn config(&self) -> &Config {
         &self.config
     }

@@ -5,4 +5,5 @@
 //! step logs, replay and the bridge for the perception computer come next
 //! (see the README's roadmap).
 
+pub mod link;
 pub mod synthetic;

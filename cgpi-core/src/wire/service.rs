@@ -314,9 +314,8 @@ impl<
     }
 
     fn fresh(&mut self, config: Config) -> ResponseBody<N> {
-        match Adapter::new(config) {
-            Ok(a) => {
-                self.adapter = a;
+        match self.adapter.reconfigure(config) {
+            Ok(()) => {
                 self.staging.clear();
                 ResponseBody::Ack
             }

@@ -1,0 +1,297 @@
+//! On-device measurements, printed over semihosting (QEMU):
+//! instructions per full step for the firmware and reference profiles, the
+//! stack high-water mark of the serving path, and the digests that the host
+//! test reproduces bit for bit.
+//!
+//! Run under `-icount shift=0`: one instruction is one virtual nanosecond and
+//! SysTick (25 MHz) ticks once every 40 instructions, so tick counts are a
+//! deterministic function of the executed instructions.
+
+#![no_std]
+#![no_main]
+
+use cgpi_core::wire::{DeviceService, Request, RequestBody};
+use cgpi_core::{Adapter, Candidate};
+use cgpi_fw::stream::{lively_config, Stream};
+use cgpi_fw::{board, stack, FIRMWARE_VERSION};
+use cortex_m_rt::{entry, exception, ExceptionFrame};
+
+/// Instructions per SysTick tick under `-icount shift=0` (1 GHz virtual, 25 MHz SysTick).
+const INSTRUCTIONS_PER_TICK: u64 = 40;
+const STREAM_STEPS: u32 = 400;
+const STREAM_SEED: u64 = 0xC6_0001;
+
+/// Runs the stream through an adapter and times every step.
+fn profile<const N: usize, const F: usize, const H: usize, const M: usize>(
+    name: &str,
+    adapter: &mut Adapter<N, F, H, M>,
+) {
+    let mut stream = Stream::new(STREAM_SEED);
+    let mut buf = [Candidate::movement(0.0, [0.0; F], [0.0; 4]); N];
+    let (mut full_steps, mut full_ticks, mut full_max) = (0u64, 0u64, 0u64);
+    let (mut all_ticks, mut decide_ticks) = (0u64, 0u64);
+    for i in 0..STREAM_STEPS {
+        if i % 12 == 0 {
+            adapter.begin_episode();
+        }
+        let n = stream.step(&mut buf);
+        let step = buf.get(..n).unwrap_or(&[]);
+        let t0 = board::ticks();
+        let Ok(scores) = adapter.decide(step) else {
+            board::fatal(10)
+        };
+        let t1 = board::ticks();
+        let outcome = stream.outcome(step, &scores.probs);
+        let was_full = adapter.memory().len() == M;
+        let t2 = board::ticks();
+        let Ok(report) = adapter.observe(&outcome) else {
+            board::fatal(11)
+        };
+        let t3 = board::ticks();
+        let dt = (t1 - t0) + (t3 - t2);
+        all_ticks += dt;
+        decide_ticks += t1 - t0;
+        // A full step: a proposal verified against a full memory.
+        if report.delta.is_some() && was_full {
+            full_steps += 1;
+            full_ticks += dt;
+            full_max = full_max.max(dt);
+        }
+    }
+    let c = adapter.counters();
+    let per = |t: u64, k: u64| {
+        if k == 0 {
+            0
+        } else {
+            t * INSTRUCTIONS_PER_TICK / k
+        }
+    };
+    board::log(format_args!(
+        "bench {name} N={N} F={F} H={H} M={M}: steps {STREAM_STEPS}, mean instructions/step {}, decide {}, full step (proposal + verification over |V| = M) mean {} max {} over {full_steps} steps\n",
+        per(all_ticks, u64::from(STREAM_STEPS)),
+        per(decide_ticks, u64::from(STREAM_STEPS)),
+        per(full_ticks, full_steps),
+        full_max * INSTRUCTIONS_PER_TICK,
+    ));
+    board::log(format_args!(
+        "bench {name} counters: proposals {} retained {} rolled back [non-finite, warmup, verification, candidate-kl] {:?} digest {:016x}\n",
+        c.proposals, c.retained, c.rolled_back, adapter.digest()
+    ));
+}
+
+/// The serving path: the same stream as frames through the device service.
+fn serve<
+    const N: usize,
+    const F: usize,
+    const H: usize,
+    const M: usize,
+    const RX: usize,
+    const TX: usize,
+    const S: usize,
+>(
+    service: &mut DeviceService<N, F, H, M, RX, TX, S>,
+) -> u64 {
+    let mut stream = Stream::new(STREAM_SEED);
+    let mut buf = [Candidate::movement(0.0, [0.0; F], [0.0; 4]); N];
+    let mut scratch = [0u8; RX];
+    let mut frame = [0u8; RX];
+    let mut seq = 0u32;
+    let mut ticks = 0u64;
+    let mut send = |service: &mut DeviceService<N, F, H, M, RX, TX, S>,
+                    body: RequestBody<N, F>,
+                    seq: &mut u32|
+     -> bool {
+        *seq += 1;
+        let Ok(bytes) =
+            cgpi_core::wire::frame::encode(&Request { seq: *seq, body }, &mut scratch, &mut frame)
+        else {
+            return false;
+        };
+        let t0 = board::ticks();
+        let mut answered = false;
+        for &b in bytes {
+            answered |= service.receive(b).is_some();
+        }
+        ticks += board::ticks() - t0;
+        answered
+    };
+    let _ = send(service, RequestBody::Configure(lively_config()), &mut seq);
+    for i in 0..STREAM_STEPS {
+        if i % 12 == 0 {
+            let _ = send(service, RequestBody::BeginEpisode, &mut seq);
+        }
+        let n = stream.step(&mut buf);
+        let step = buf.get(..n).unwrap_or(&[]);
+        let Ok(cands) = heapless::Vec::from_slice(step) else {
+            board::fatal(12)
+        };
+        if !send(service, RequestBody::Decide(cands), &mut seq) {
+            board::fatal(13);
+        }
+        // The service's adapter decided already; score again without side effects for the outcome.
+        let Ok(scores) = service.adapter().score(step) else {
+            board::fatal(14)
+        };
+        let outcome = stream.outcome(step, &scores.probs);
+        let _ = send(service, RequestBody::Observe(outcome), &mut seq);
+    }
+    ticks
+}
+
+/// The serving path with the firmware profile, set up as the firmware does:
+/// stack high-water at boot and while serving.
+#[inline(never)]
+fn phase_serve() {
+    let service = cgpi_fw::boot_service(lively_config());
+    let boot = stack::high_water();
+    stack::paint();
+    let ticks = serve(service);
+    let digest = service.adapter().digest();
+    let moved = state_round_trip(service);
+    if service.adapter().digest() != digest {
+        board::fatal(15);
+    }
+    board::log(format_args!(
+        "bench serve firmware: GetState/PutState round trip of {moved} bytes kept the digest\n"
+    ));
+    board::log(format_args!(
+        "bench serve firmware: {} instructions for the whole stream, stack high-water {} bytes at boot, {} bytes serving (of {}), digest {:016x}\n",
+        ticks * INSTRUCTIONS_PER_TICK,
+        boot,
+        stack::high_water(),
+        stack::capacity(),
+        service.adapter().digest()
+    ));
+}
+
+/// Downloads the state in `GetState` chunks and uploads it again with
+/// `PutState` (the import path is the deepest on the stack).
+fn state_round_trip(service: &mut cgpi_fw::profile::FirmwareService) -> usize {
+    use cgpi_core::wire::{frame, Response, ResponseBody, STATE_CHUNK};
+    use cgpi_fw::profile::{F, N, RX, STATE};
+    let Some(blob) = cortex_m::singleton!(: [u8; STATE] = [0; STATE]) else {
+        board::fatal(16)
+    };
+    let mut scratch = [0u8; RX];
+    let mut out = [0u8; RX];
+    let mut seq = 1_000_000u32;
+    let mut call = |service: &mut cgpi_fw::profile::FirmwareService,
+                    body: RequestBody<N, F>,
+                    sink: &mut dyn FnMut(ResponseBody<N>)| {
+        seq += 1;
+        let Ok(bytes) = frame::encode(&Request { seq, body }, &mut scratch, &mut out) else {
+            board::fatal(17)
+        };
+        for &b in bytes {
+            if let Some(resp) = service.receive(b) {
+                let mut raw = [0u8; cgpi_fw::profile::TX];
+                let n = resp.len().saturating_sub(1).min(raw.len());
+                raw[..n].copy_from_slice(&resp[..n]);
+                let Some(m) = cgpi_core::wire::cobs::decode_in_place(&mut raw[..n]) else {
+                    board::fatal(18)
+                };
+                let Ok(body) = frame::check_crc(&raw[..m]) else {
+                    board::fatal(19)
+                };
+                let Ok(r) = frame::decode::<Response<N>>(body) else {
+                    board::fatal(20)
+                };
+                sink(r.body);
+            }
+        }
+    };
+    let mut len = 0usize;
+    let mut total = usize::MAX;
+    while len < total {
+        call(
+            service,
+            RequestBody::GetState { offset: len as u32 },
+            &mut |r| {
+                if let ResponseBody::StateChunk {
+                    total: t, chunk, ..
+                } = r
+                {
+                    total = t as usize;
+                    blob[len..len + chunk.len()].copy_from_slice(&chunk);
+                    len += chunk.len();
+                } else {
+                    board::fatal(21)
+                }
+            },
+        );
+    }
+    let mut offset = 0;
+    while offset < len {
+        let end = (offset + STATE_CHUNK).min(len);
+        let Ok(chunk) = heapless::Vec::from_slice(&blob[offset..end]) else {
+            board::fatal(22)
+        };
+        call(
+            service,
+            RequestBody::PutState {
+                offset: offset as u32,
+                total: len as u32,
+                chunk,
+            },
+            &mut |r| {
+                if r != ResponseBody::Ack {
+                    board::fatal(23)
+                }
+            },
+        );
+        offset = end;
+    }
+    len
+}
+
+/// Core step cost for the firmware and the reference profiles.
+#[inline(never)]
+fn phase_profiles() {
+    use cgpi_fw::profile::FirmwareAdapter;
+    let Some(fw) = cortex_m::singleton!(: FirmwareAdapter = match FirmwareAdapter::new(lively_config()) { Ok(a) => a, Err(_) => board::fatal(6) })
+    else {
+        board::fatal(7)
+    };
+    profile("firmware", fw);
+    // Reference dimensions (75 KiB adapter: fits the 4 MiB SSRAM of this board).
+    type Reference = cgpi_core::profile::ReferenceAdapter;
+    let Some(reference) = cortex_m::singleton!(: Reference = match Reference::new(lively_config()) { Ok(a) => a, Err(_) => board::fatal(8) })
+    else {
+        board::fatal(9)
+    };
+    profile("reference", reference);
+}
+
+#[entry]
+fn main() -> ! {
+    stack::paint();
+    let Some(mut cp) = cortex_m::Peripherals::take() else {
+        board::fatal(3)
+    };
+    board::start_ticks(&mut cp.SYST);
+    board::log(format_args!(
+        "cgpi-fw-bench {FIRMWARE_VERSION:?} on {}\n",
+        board::NAME
+    ));
+
+    phase_serve();
+    phase_profiles();
+    board::log(format_args!("bench done\n"));
+    board::fatal(0)
+}
+
+#[exception]
+fn SysTick() {
+    board::on_systick();
+}
+
+#[exception]
+unsafe fn DefaultHandler(irqn: i16) {
+    board::on_irq(irqn);
+}
+
+#[exception]
+unsafe fn HardFault(_frame: &ExceptionFrame) -> ! {
+    board::log(format_args!("cgpi-fw-bench: hard fault\n"));
+    board::fatal(102)
+}

@@ -1,0 +1,116 @@
+//! QEMU `-machine mps2-an386 -cpu cortex-m4`: CMSDK APB UART0 at
+//! `0x4000_4000`, polled, with its RX interrupt enabled only to wake `wfi`;
+//! semihosting for logs and exit codes.
+//!
+//! QEMU's CMSDK UART holds one received byte and back-pressures the host
+//! side (the pty keeps the rest), so polling loses nothing.
+
+use core::ptr::{read_volatile, write_volatile};
+
+const UART0: usize = 0x4000_4000;
+const DATA: usize = 0x00;
+const STATE: usize = 0x04;
+const CTRL: usize = 0x08;
+const INTCLEAR: usize = 0x0C;
+const BAUDDIV: usize = 0x10;
+const STATE_TX_FULL: u32 = 1 << 0;
+const STATE_RX_FULL: u32 = 1 << 1;
+/// TX enable | RX enable | RX interrupt enable.
+const CTRL_TX_RX_RXIRQ: u32 = 0b1011;
+/// UART0 RX is external interrupt 0 on this board.
+const UART0_RX_IRQ: i16 = 0;
+const SYSCLK_HZ: u32 = 25_000_000;
+
+/// Board name reported in logs.
+pub const NAME: &str = "qemu-mps2-an386";
+
+fn reg(offset: usize) -> *mut u32 {
+    (UART0 + offset) as *mut u32
+}
+
+/// Enables UART0 and its RX wake-up interrupt.
+pub fn init() {
+    // SAFETY: UART0's registers are valid MMIO on this machine, and this
+    // firmware is their only user.
+    unsafe {
+        write_volatile(reg(BAUDDIV), SYSCLK_HZ / 115_200);
+        write_volatile(reg(CTRL), CTRL_TX_RX_RXIRQ);
+        cortex_m::peripheral::NVIC::unmask(Irq(0));
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Irq(u16);
+
+// SAFETY: 0 is UART0 RX, a valid interrupt number of this device.
+unsafe impl cortex_m::interrupt::InterruptNumber for Irq {
+    fn number(self) -> u16 {
+        self.0
+    }
+}
+
+/// One received byte, if any.
+pub fn read_byte() -> Option<u8> {
+    // SAFETY: see `init`.
+    unsafe {
+        if read_volatile(reg(STATE)) & STATE_RX_FULL != 0 {
+            Some(read_volatile(reg(DATA)) as u8)
+        } else {
+            None
+        }
+    }
+}
+
+/// Sends `bytes`, waiting for room in the transmitter.
+pub fn write(bytes: &[u8]) {
+    for &b in bytes {
+        // SAFETY: see `init`.
+        unsafe {
+            while read_volatile(reg(STATE)) & STATE_TX_FULL != 0 {}
+            write_volatile(reg(DATA), u32::from(b));
+        }
+    }
+}
+
+/// Sleeps until a byte arrives (or SysTick wraps). The check and the `wfi`
+/// run with interrupts masked, so a byte that lands between them still
+/// wakes the core (a pending interrupt ends `wfi` even when masked).
+pub fn wait_for_event() {
+    cortex_m::interrupt::free(|_| {
+        // SAFETY: see `init`.
+        let rx_full = unsafe { read_volatile(reg(STATE)) } & STATE_RX_FULL != 0;
+        if !rx_full {
+            cortex_m::asm::wfi();
+        }
+    });
+}
+
+/// Call from the `DefaultHandler`: acknowledges the UART RX interrupt (the
+/// byte stays in DATA for `read_byte`).
+pub fn on_irq(irqn: i16) {
+    if irqn == UART0_RX_IRQ {
+        // SAFETY: see `init`.
+        unsafe { write_volatile(reg(INTCLEAR), 1 << 1) };
+    }
+}
+
+/// Logs through semihosting (the QEMU process's stderr).
+pub fn log(args: core::fmt::Arguments) {
+    use core::fmt::Write;
+    if let Ok(mut out) = cortex_m_semihosting::hio::hstderr() {
+        let _ = out.write_fmt(args);
+    }
+}
+
+/// Ends the program: QEMU exits with `code` (semihosting SYS_EXIT_EXTENDED).
+pub fn fatal(code: u32) -> ! {
+    let block: [u32; 2] = [0x20026, code];
+    // SAFETY: semihosting call 0x20 reads the two-word block; QEMU is started
+    // with semihosting enabled (without it the call faults, which also stops).
+    unsafe {
+        cortex_m_semihosting::syscall(0x20, &block);
+    }
+    loop {
+        cortex_m::asm::wfi();
+    }
+}

@@ -1,0 +1,74 @@
+//! # cgpi-fw: the CGPI adapter as Cortex-M4F firmware
+//!
+//! The firmware is the `cgpi-core` device service ([`cgpi_core::wire`]) on a
+//! UART: bytes in, response frames out, nothing else. This library holds
+//! what both firmware binaries share:
+//!
+//! * [`board`]: the seam to the hardware (one module per board, chosen by a
+//!   cargo feature): a byte-oriented UART, sleep until the next event, a
+//!   monotonic tick counter, logging and fatal exits.
+//! * [`profile`]: the adapter dimensions and the buffer sizes the service
+//!   needs, computed from the message types at compile time.
+//! * [`stack`]: stack painting, to measure the stack high-water mark.
+//! * [`stream`]: a deterministic synthetic step stream for benchmarks, the
+//!   same source file the host tests use to reproduce the device's results.
+//!
+//! Must not touch: the method. Everything CGPI computes comes from
+//! `cgpi-core`, the same code the host runs, so the results are
+//! bit-identical.
+//!
+//! `unsafe` is confined to the board's register accesses and the stack
+//! painter, each with its safety argument.
+
+#![no_std]
+
+pub mod board;
+pub mod stack;
+pub mod stream;
+
+/// Firmware version reported in `Info`.
+pub const FIRMWARE_VERSION: [u16; 3] = [0, 1, 0];
+
+/// Dimensions and buffer sizes of the served adapter.
+pub mod profile {
+    use cgpi_core::wire::{request_frame_len, response_frame_len, state_blob_len, DeviceService};
+    use cgpi_core::Adapter;
+
+    /// The firmware profile (`cgpi_core::profile::FirmwareAdapter`).
+    pub const N: usize = 8;
+    pub const F: usize = 8;
+    pub const H: usize = 8;
+    pub const M: usize = 32;
+    /// Largest request frame.
+    pub const RX: usize = request_frame_len::<N, F>();
+    /// Largest response frame.
+    pub const TX: usize = response_frame_len::<N>();
+    /// Largest state blob (the `PutState` staging buffer).
+    pub const STATE: usize = state_blob_len::<N, F, H, M>();
+
+    pub type FirmwareAdapter = Adapter<N, F, H, M>;
+    pub type FirmwareService = DeviceService<N, F, H, M, RX, TX, STATE>;
+}
+
+/// Creates the device service in `.bss`, once. Not inlined, so the
+/// temporaries of construction leave the stack before serving starts.
+#[inline(never)]
+pub fn boot_service(config: cgpi_core::Config) -> &'static mut profile::FirmwareService {
+    let Ok(adapter) = profile::FirmwareAdapter::new(config) else {
+        board::fatal(4)
+    };
+    let service = cortex_m::singleton!(: profile::FirmwareService = profile::FirmwareService::new(adapter, FIRMWARE_VERSION));
+    match service {
+        Some(s) => s,
+        None => board::fatal(5),
+    }
+}
+
+/// The panic handler never returns silently: it reports and exits (QEMU)
+/// or resets (hardware). No code path in `cgpi-core` panics; this is the
+/// last line of defence.
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    board::log(format_args!("cgpi-fw: panic: {info}\n"));
+    board::fatal(101)
+}

@@ -1,0 +1,482 @@
+//! The host end of the wire protocol: a [`Link`] to a CGPI device over any
+//! byte transport.
+//!
+//! Owns: sequence numbers, per-request timeouts, retries that reuse the
+//! sequence number (the device answers a repeat from its cache, so a retry
+//! is never applied twice), resynchronisation after garbage, the handshake
+//! and a typed error for every failure. Must not touch: the method; results
+//! are whatever the device computed.
+
+use std::fmt;
+use std::io::{self, Read, Write};
+use std::time::{Duration, Instant};
+
+use cgpi_core::wire::frame;
+use cgpi_core::wire::{
+    cobs, Info, Request, RequestBody, Response, ResponseBody, Stats, WireError, PROTOCOL_VERSION,
+    STATE_CHUNK,
+};
+use cgpi_core::{Candidate, Config, Outcome, Scores, UpdateReport};
+
+/// A byte pipe to a device: a serial port, a pty, or an in-process service.
+pub trait Transport {
+    /// Sends all of `bytes`.
+    fn send(&mut self, bytes: &[u8]) -> io::Result<()>;
+    /// Reads what is available into `buf`, waiting at most about `wait`;
+    /// `Ok(0)` when nothing arrived.
+    fn recv(&mut self, buf: &mut [u8], wait: Duration) -> io::Result<usize>;
+}
+
+/// A serial port opened with the `serialport` crate (a USB CDC device, a UART
+/// adapter, or a pty).
+pub struct SerialTransport {
+    port: Box<dyn serialport::SerialPort>,
+}
+
+impl SerialTransport {
+    /// Opens `path` at `baud` in raw 8N1 mode.
+    pub fn open(path: &str, baud: u32) -> Result<Self, LinkError> {
+        let port = serialport::new(path, baud)
+            .timeout(Duration::from_millis(20))
+            .open()
+            .map_err(|e| LinkError::Open(format!("{path}: {e}")))?;
+        Ok(SerialTransport { port })
+    }
+}
+
+impl Transport for SerialTransport {
+    fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
+        self.port.write_all(bytes)?;
+        self.port.flush()
+    }
+
+    fn recv(&mut self, buf: &mut [u8], wait: Duration) -> io::Result<usize> {
+        self.port
+            .set_timeout(wait.max(Duration::from_millis(1)))
+            .map_err(io::Error::other)?;
+        match self.port.read(buf) {
+            Ok(n) => Ok(n),
+            Err(e)
+                if e.kind() == io::ErrorKind::TimedOut || e.kind() == io::ErrorKind::WouldBlock =>
+            {
+                Ok(0)
+            }
+            Err(e) => Err(e),
+        }
+    }
+}
+
+/// Everything that can go wrong on the host side of a link.
+#[derive(Debug)]
+pub enum LinkError {
+    /// The transport could not be opened.
+    Open(String),
+    /// An I/O error on the transport.
+    Io(io::Error),
+    /// No response to request `seq` after every attempt.
+    Timeout { seq: u32, attempts: u32 },
+    /// The device answered with an error code.
+    Device(WireError),
+    /// The device speaks another protocol version.
+    VersionMismatch { device: u16, host: u16 },
+    /// The device was built for other capacities than this host's types.
+    DimensionMismatch { device: [u16; 5], host: [u16; 2] },
+    /// The device answered something that does not fit the request.
+    UnexpectedResponse(String),
+}
+
+impl fmt::Display for LinkError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            LinkError::Open(s) => write!(f, "cannot open the device: {s}"),
+            LinkError::Io(e) => write!(f, "link I/O error: {e}"),
+            LinkError::Timeout { seq, attempts } => {
+                write!(f, "no response to request {seq} after {attempts} attempt(s)")
+            }
+            LinkError::Device(e) => write!(f, "device error: {e}"),
+            LinkError::VersionMismatch { device, host } => {
+                write!(f, "device speaks protocol version {device}, this host {host}")
+            }
+            LinkError::DimensionMismatch { device, host } => write!(
+                f,
+                "device capacities [N, F, H, K, M] = {device:?} do not match this host's N, F = {host:?}"
+            ),
+            LinkError::UnexpectedResponse(s) => write!(f, "unexpected response: {s}"),
+        }
+    }
+}
+
+impl std::error::Error for LinkError {}
+
+impl From<io::Error> for LinkError {
+    fn from(e: io::Error) -> Self {
+        LinkError::Io(e)
+    }
+}
+
+/// Timeouts and retries.
+#[derive(Clone, Copy, Debug)]
+pub struct LinkOptions {
+    /// How long to wait for each response.
+    pub timeout: Duration,
+    /// Extra attempts after the first, each with the same sequence number.
+    pub retries: u32,
+}
+
+impl Default for LinkOptions {
+    fn default() -> Self {
+        LinkOptions {
+            timeout: Duration::from_secs(2),
+            retries: 2,
+        }
+    }
+}
+
+/// Splits a byte stream into decoded, CRC-checked response payloads.
+#[derive(Default)]
+struct ResponseReader {
+    partial: Vec<u8>,
+}
+
+impl ResponseReader {
+    /// Adds bytes; returns every complete frame's decode result.
+    fn feed<const N: usize>(&mut self, bytes: &[u8]) -> Vec<Result<Response<N>, String>> {
+        let mut out = Vec::new();
+        for &b in bytes {
+            if b != frame::DELIMITER {
+                self.partial.push(b);
+                continue;
+            }
+            if self.partial.is_empty() {
+                continue;
+            }
+            let mut raw = std::mem::take(&mut self.partial);
+            let decoded = cobs::decode_in_place(&mut raw)
+                .ok_or_else(|| "bad COBS in a response".to_string())
+                .and_then(|n| {
+                    frame::check_crc(&raw[..n]).map_err(|e| format!("response frame: {e:?}"))
+                })
+                .and_then(|body| {
+                    frame::decode::<Response<N>>(body).map_err(|e| format!("response payload: {e}"))
+                });
+            out.push(decoded);
+        }
+        out
+    }
+}
+
+/// A link to a device with capacities `N` (candidates) and `F` (features).
+pub struct Link<T: Transport, const N: usize, const F: usize> {
+    transport: T,
+    options: LinkOptions,
+    next_seq: u32,
+    reader: ResponseReader,
+    info: Option<Info>,
+    /// Responses that arrived for no pending request (stale or to garbage).
+    pub stray_frames: u64,
+}
+
+impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
+    /// Wraps a transport without talking to the device.
+    pub fn new(transport: T, options: LinkOptions) -> Self {
+        Link {
+            transport,
+            options,
+            next_seq: 1,
+            reader: ResponseReader::default(),
+            info: None,
+            stray_frames: 0,
+        }
+    }
+
+    /// Wraps a transport and performs the handshake.
+    pub fn connect(transport: T, options: LinkOptions) -> Result<Self, LinkError> {
+        let mut link = Self::new(transport, options);
+        // A lone delimiter ends any half frame left on the line.
+        link.transport.send(&[frame::DELIMITER])?;
+        link.hello()?;
+        Ok(link)
+    }
+
+    /// The device's `Info` from the last handshake.
+    pub fn info(&self) -> Option<&Info> {
+        self.info.as_ref()
+    }
+
+    /// The transport, for tests that inject raw bytes.
+    pub fn transport_mut(&mut self) -> &mut T {
+        &mut self.transport
+    }
+
+    /// `Hello`: checks protocol version and capacities.
+    pub fn hello(&mut self) -> Result<Info, LinkError> {
+        match self.call(RequestBody::Hello {
+            protocol: PROTOCOL_VERSION,
+        }) {
+            Ok(ResponseBody::Info(info)) => {
+                if info.protocol != PROTOCOL_VERSION {
+                    return Err(LinkError::VersionMismatch {
+                        device: info.protocol,
+                        host: PROTOCOL_VERSION,
+                    });
+                }
+                if usize::from(info.dims[0]) != N || usize::from(info.dims[1]) != F {
+                    return Err(LinkError::DimensionMismatch {
+                        device: info.dims,
+                        host: [N as u16, F as u16],
+                    });
+                }
+                self.info = Some(info);
+                Ok(info)
+            }
+            Err(LinkError::Device(WireError::Handler(
+                cgpi_core::wire::HandlerError::UnsupportedProtocol { device, host },
+            ))) => Err(LinkError::VersionMismatch { device, host }),
+            Ok(other) => Err(LinkError::UnexpectedResponse(format!("{other:?} to Hello"))),
+            Err(e) => Err(e),
+        }
+    }
+
+    /// Sends one request and waits for its response, retrying with the same
+    /// sequence number. An `Error` response becomes `LinkError::Device`.
+    pub fn call(&mut self, body: RequestBody<N, F>) -> Result<ResponseBody<N>, LinkError> {
+        let seq = self.next_seq;
+        self.next_seq = self.next_seq.wrapping_add(1).max(1);
+        let mut scratch = vec![0u8; 1 << 16];
+        let mut out = vec![0u8; 1 << 16];
+        let frame = frame::encode(&Request { seq, body }, &mut scratch, &mut out)
+            .map_err(|e| LinkError::UnexpectedResponse(format!("request does not encode: {e:?}")))?
+            .to_vec();
+        let attempts = self.options.retries + 1;
+        for _ in 0..attempts {
+            self.transport.send(&frame)?;
+            if let Some(resp) = self.wait_for(seq)? {
+                return match resp {
+                    ResponseBody::Error(e) => Err(LinkError::Device(e)),
+                    other => Ok(other),
+                };
+            }
+        }
+        Err(LinkError::Timeout { seq, attempts })
+    }
+
+    /// Reads until the response to `seq` arrives, a link error suggests our
+    /// frame was damaged (then `None`, to retry), or the timeout passes.
+    fn wait_for(&mut self, seq: u32) -> Result<Option<ResponseBody<N>>, LinkError> {
+        let deadline = Instant::now() + self.options.timeout;
+        let mut buf = [0u8; 512];
+        loop {
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(None);
+            }
+            let n = self
+                .transport
+                .recv(&mut buf, (deadline - now).min(Duration::from_millis(50)))?;
+            for r in self.reader.feed::<N>(&buf[..n]) {
+                match r {
+                    Ok(Response { seq: Some(s), body }) if s == seq => return Ok(Some(body)),
+                    Ok(Response {
+                        seq: None,
+                        body: ResponseBody::Error(WireError::Link(_)),
+                    }) => {
+                        // The device could not read a frame: maybe ours. Retry.
+                        self.stray_frames += 1;
+                        return Ok(None);
+                    }
+                    _ => self.stray_frames += 1,
+                }
+            }
+        }
+    }
+
+    /// Sends raw bytes and collects every response frame that arrives within `wait`.
+    pub fn send_raw(
+        &mut self,
+        bytes: &[u8],
+        wait: Duration,
+    ) -> Result<Vec<Result<Response<N>, String>>, LinkError> {
+        self.transport.send(bytes)?;
+        let deadline = Instant::now() + wait;
+        let mut buf = [0u8; 512];
+        let mut all = Vec::new();
+        while Instant::now() < deadline {
+            let n = self.transport.recv(&mut buf, Duration::from_millis(20))?;
+            all.extend(self.reader.feed::<N>(&buf[..n]));
+        }
+        Ok(all)
+    }
+
+    fn ack(&mut self, body: RequestBody<N, F>) -> Result<(), LinkError> {
+        match self.call(body)? {
+            ResponseBody::Ack => Ok(()),
+            other => Err(LinkError::UnexpectedResponse(format!("{other:?}"))),
+        }
+    }
+
+    /// `Configure`: a fresh adapter under `config`.
+    pub fn configure(&mut self, config: Config) -> Result<(), LinkError> {
+        self.ack(RequestBody::Configure(config))
+    }
+
+    /// `BeginEpisode`.
+    pub fn begin_episode(&mut self) -> Result<(), LinkError> {
+        self.ack(RequestBody::BeginEpisode)
+    }
+
+    /// `Reset`: a fresh adapter under the current configuration.
+    pub fn reset(&mut self) -> Result<(), LinkError> {
+        self.ack(RequestBody::Reset)
+    }
+
+    /// `Decide`. More than `N` candidates is refused here, before sending.
+    pub fn decide(&mut self, candidates: &[Candidate<F>]) -> Result<Scores<N>, LinkError> {
+        let v = heapless::Vec::from_slice(candidates).map_err(|_| {
+            LinkError::Device(WireError::Handler(cgpi_core::wire::HandlerError::Decide(
+                cgpi_core::DecideError::TooManyCandidates {
+                    given: candidates.len().min(usize::from(u16::MAX)) as u16,
+                    capacity: N as u16,
+                },
+            )))
+        })?;
+        match self.call(RequestBody::Decide(v))? {
+            ResponseBody::Scores(s) => Ok(s),
+            other => Err(LinkError::UnexpectedResponse(format!(
+                "{other:?} to Decide"
+            ))),
+        }
+    }
+
+    /// `Observe`.
+    pub fn observe(&mut self, outcome: &Outcome) -> Result<UpdateReport, LinkError> {
+        match self.call(RequestBody::Observe(*outcome))? {
+            ResponseBody::Update(r) => Ok(r),
+            other => Err(LinkError::UnexpectedResponse(format!(
+                "{other:?} to Observe"
+            ))),
+        }
+    }
+
+    /// `Stats`.
+    pub fn stats(&mut self) -> Result<Stats, LinkError> {
+        match self.call(RequestBody::Stats)? {
+            ResponseBody::Stats(s) => Ok(s),
+            other => Err(LinkError::UnexpectedResponse(format!("{other:?} to Stats"))),
+        }
+    }
+
+    /// The whole state blob and its digest, in `GetState` chunks. Restarts
+    /// (up to three times) if the digest changes between chunks.
+    pub fn get_state(&mut self) -> Result<(Vec<u8>, u64), LinkError> {
+        for _ in 0..3 {
+            let mut blob = Vec::new();
+            let mut first_digest = None;
+            loop {
+                match self.call(RequestBody::GetState {
+                    offset: blob.len() as u32,
+                })? {
+                    ResponseBody::StateChunk {
+                        total,
+                        digest,
+                        chunk,
+                        ..
+                    } => {
+                        if *first_digest.get_or_insert(digest) != digest {
+                            break;
+                        }
+                        blob.extend_from_slice(&chunk);
+                        if blob.len() >= total as usize || chunk.is_empty() {
+                            return Ok((blob, digest));
+                        }
+                    }
+                    other => {
+                        return Err(LinkError::UnexpectedResponse(format!(
+                            "{other:?} to GetState"
+                        )))
+                    }
+                }
+            }
+        }
+        Err(LinkError::UnexpectedResponse(
+            "state kept changing during GetState".into(),
+        ))
+    }
+
+    /// Uploads a state blob in `PutState` chunks.
+    pub fn put_state(&mut self, blob: &[u8]) -> Result<(), LinkError> {
+        let total = blob.len() as u32;
+        let mut offset = 0usize;
+        loop {
+            let end = (offset + STATE_CHUNK).min(blob.len());
+            let chunk = heapless::Vec::from_slice(&blob[offset..end])
+                .map_err(|_| LinkError::UnexpectedResponse("chunk".into()))?;
+            self.ack(RequestBody::PutState {
+                offset: offset as u32,
+                total,
+                chunk,
+            })?;
+            offset = end;
+            if offset >= blob.len() {
+                return Ok(());
+            }
+        }
+    }
+}
+
+/// The device service running in this process: the same bytes as over a
+/// wire, without one (tests, `--virtual` bridges, replays).
+pub struct InProcess<
+    const N: usize,
+    const F: usize,
+    const H: usize,
+    const M: usize,
+    const RX: usize,
+    const TX: usize,
+    const S: usize,
+> {
+    pub service: Box<cgpi_core::wire::DeviceService<N, F, H, M, RX, TX, S>>,
+    outbox: std::collections::VecDeque<u8>,
+}
+
+impl<
+        const N: usize,
+        const F: usize,
+        const H: usize,
+        const M: usize,
+        const RX: usize,
+        const TX: usize,
+        const S: usize,
+    > InProcess<N, F, H, M, RX, TX, S>
+{
+    pub fn new(service: cgpi_core::wire::DeviceService<N, F, H, M, RX, TX, S>) -> Self {
+        InProcess {
+            service: Box::new(service),
+            outbox: Default::default(),
+        }
+    }
+}
+
+impl<
+        const N: usize,
+        const F: usize,
+        const H: usize,
+        const M: usize,
+        const RX: usize,
+        const TX: usize,
+        const S: usize,
+    > Transport for InProcess<N, F, H, M, RX, TX, S>
+{
+    fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
+        let outbox = &mut self.outbox;
+        self.service.receive_all(bytes, |f| outbox.extend(f));
+        Ok(())
+    }
+
+    fn recv(&mut self, buf: &mut [u8], _wait: Duration) -> io::Result<usize> {
+        let n = buf.len().min(self.outbox.len());
+        for (dst, src) in buf.iter_mut().zip(self.outbox.drain(..n)) {
+            *dst = src;
+        }
+        Ok(n)
+    }
+}
