@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Firmware report: flash and static RAM of both boards, then the on-device
+# benchmark under QEMU with -icount shift=0 (deterministic instruction
+# counts, stack high-water mark, final digests).
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+bash .ci/setup.sh >/dev/null
+
+echo "== Nucleo-F446RE (512 KiB flash, 128 KiB RAM): size of cgpi-fw"
+dir=$(bash .ci/fw-build.sh fw --release --no-default-features --features board-nucleo-f446re --bin cgpi-fw 2>/dev/null | tail -n 1)
+size -A "$dir/release/cgpi-fw" | grep -E '^(\.vector_table|\.text|\.rodata|\.data|\.bss|\.uninit|section)'
+size "$dir/release/cgpi-fw"
+
+echo
+echo "== QEMU mps2-an386: size of cgpi-fw"
+dir=$(bash .ci/fw-build.sh fw --release 2>/dev/null | tail -n 1)
+size -A "$dir/release/cgpi-fw" | grep -E '^(\.vector_table|\.text|\.rodata|\.data|\.bss|\.uninit|section)'
+size "$dir/release/cgpi-fw"
+
+echo
+echo "== on-device benchmark (qemu-system-arm -icount shift=0)"
+timeout 600 qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -display none -monitor none -serial null \
+  -semihosting-config enable=on,target=native -icount shift=0 -kernel "$dir/release/cgpi-fw-bench"

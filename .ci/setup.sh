@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Installs what the test suite needs on a fresh machine; does nothing when
+# everything is there. Debian packages:
+#   qemu-system-arm                     runs the firmware (mps2-an386 board)
+#   rustc-web cargo-web rust-web-src    build core for thumbv7em-none-eabihf with
+#                                       -Z build-std=core, when the rustup target
+#                                       (rustup target add thumbv7em-none-eabihf)
+#                                       is not installed
+#   lld                                 a linker for that path (rustup's rust-lld is
+#                                       preferred when present)
+# --no-install-recommends matters: a recommended package conflicts with a newer
+# qemu-utils that some machines ship.
+set -euo pipefail
+
+need=()
+command -v qemu-system-arm >/dev/null 2>&1 || need+=(qemu-system-arm)
+if ! { command -v rustup >/dev/null 2>&1 && rustup target list --installed 2>/dev/null | grep -qx thumbv7em-none-eabihf; }; then
+  { [ -x /usr/bin/rustc ] && [ -x /usr/bin/cargo ] && [ -f /usr/lib/rustlib/src/rust/library/Cargo.lock ]; } ||
+    need+=(rustc-web cargo-web rust-web-src)
+  command -v ld.lld >/dev/null 2>&1 || need+=(lld)
+fi
+command -v size >/dev/null 2>&1 || need+=(binutils)
+
+if [ ${#need[@]} -eq 0 ]; then
+  echo "setup: nothing to install"
+  exit 0
+fi
+echo "setup: installing ${need[*]}"
+sudo=""
+[ "$(id -u)" -eq 0 ] || sudo="sudo"
+$sudo apt-get update -qq
+DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${need[@]}"
