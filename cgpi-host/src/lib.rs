@@ -5,5 +5,10 @@
 //! step logs, replay and the bridge for the perception computer come next
 //! (see the README's roadmap).
 
+pub mod bridge;
+pub mod engine;
+pub mod json;
 pub mod link;
+pub mod qemu;
+pub mod steplog;
 pub mod synthetic;

@@ -1,0 +1,289 @@
+//! Step logs: append-only files of serialized steps, for deterministic replay.
+//!
+//! Owns: the file format, its writer and its reader. Must not touch: the
+//! adapter; a log records what went in and what came out.
+//!
+//! # Format (version 1)
+//!
+//! ```text
+//! file    = magic record(header) record(step)*
+//! magic   = "CGPISTEP" (8 bytes)
+//! record  = len: u32 le | body: postcard, len bytes | crc32(body): u32 le
+//! ```
+//!
+//! The header holds the format version, the adapter's dimensions, its
+//! configuration and its complete initial state blob (so a replay starts
+//! from exactly the same state, even in the middle of a deployment). Each
+//! step record holds the inputs (whether an episode began, the candidates,
+//! the executed action and its grounded evidence), the outputs (scores and
+//! update report) and, optionally, oracle fields for post-hoc diagnostics
+//! that the adapter never sees. A file cut off in the middle of a record
+//! (power loss) keeps every complete record readable; the reader says where
+//! it stopped.
+
+use std::fmt;
+use std::fs::File;
+use std::io::{self, BufReader, BufWriter, Read, Write};
+use std::path::Path;
+
+use cgpi_core::wire::CRC;
+use cgpi_core::{Candidate, CandidateKind, Config, Evidence, Outcome, Scores, UpdateReport};
+use serde::{Deserialize, Serialize};
+
+/// First bytes of a step log.
+pub const LOG_MAGIC: [u8; 8] = *b"CGPISTEP";
+/// Version of the step-log format.
+pub const LOG_VERSION: u16 = 1;
+/// Largest record accepted (a corrupt length must not allocate gigabytes).
+pub const MAX_RECORD: u32 = 1 << 24;
+
+/// The first record.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LogHeader {
+    pub version: u16,
+    /// `[N, F, H, K, M]` of the adapter that produced the log.
+    pub dims: [u16; 5],
+    pub config: Config,
+    /// The adapter's state blob before the first step.
+    pub initial_state: Vec<u8>,
+    /// Who wrote the log (tool and version).
+    pub writer: String,
+}
+
+/// A candidate as logged (features as a list, whatever `F` is).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LogCandidate {
+    pub kind: CandidateKind,
+    pub base_logit: f32,
+    pub features: Vec<f32>,
+    pub evidence: Evidence,
+}
+
+impl LogCandidate {
+    pub fn from_core<const F: usize>(c: &Candidate<F>) -> Self {
+        LogCandidate {
+            kind: c.kind,
+            base_logit: c.base_logit,
+            features: c.features.iter().copied().collect(),
+            evidence: c.evidence,
+        }
+    }
+
+    /// The core candidate, if the feature width is `F`.
+    pub fn to_core<const F: usize>(&self) -> Option<Candidate<F>> {
+        let features: [f32; F] = self.features.as_slice().try_into().ok()?;
+        Some(Candidate {
+            kind: self.kind,
+            base_logit: self.base_logit,
+            features: features.into(),
+            evidence: self.evidence,
+        })
+    }
+}
+
+/// The adapted scores as logged.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LogScores {
+    pub logits: Vec<f32>,
+    pub probs: Vec<f32>,
+    pub drift: f32,
+}
+
+impl LogScores {
+    pub fn from_core<const N: usize>(s: &Scores<N>) -> Self {
+        LogScores {
+            logits: s.logits.to_vec(),
+            probs: s.probs.to_vec(),
+            drift: s.drift,
+        }
+    }
+}
+
+/// Ground truth for post-hoc diagnostics (CPC, WUR); never shown to the adapter.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Oracle {
+    /// One-step geodesic progress `d(u, goal) - d(v, goal)` of the executed action.
+    pub progress: f32,
+    /// Geodesic distance to the goal after the action.
+    pub distance_to_goal: f32,
+}
+
+/// One decision step: inputs, outputs and optional oracle fields.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// `begin_episode` was called before this step.
+    pub begin_episode: bool,
+    pub candidates: Vec<LogCandidate>,
+    pub outcome: Outcome,
+    /// Outputs; absent in an imported log until computed.
+    pub scores: Option<LogScores>,
+    pub report: Option<UpdateReport>,
+    pub oracle: Option<Oracle>,
+}
+
+/// Why a log could not be read or written.
+#[derive(Debug)]
+pub enum LogError {
+    Io(io::Error),
+    /// Not a step log.
+    BadMagic,
+    /// A format version this build does not read.
+    UnsupportedVersion(u16),
+    /// Record `index` (0 = header) is cut off at byte `offset`.
+    Truncated { index: usize, offset: u64 },
+    /// Record `index` fails its CRC.
+    Crc { index: usize, offset: u64 },
+    /// Record `index` does not decode.
+    Decode { index: usize, offset: u64, reason: String },
+    /// Record `index` announces an impossible length.
+    BadLength { index: usize, offset: u64, len: u32 },
+}
+
+impl fmt::Display for LogError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let what = |index: &usize| {
+            if *index == 0 {
+                "the header".to_string()
+            } else {
+                format!("step record {}", index - 1)
+            }
+        };
+        match self {
+            LogError::Io(e) => write!(f, "{e}"),
+            LogError::BadMagic => f.write_str("not a CGPI step log (bad magic)"),
+            LogError::UnsupportedVersion(v) => write!(f, "step log format version {v} is not supported (this build reads {LOG_VERSION})"),
+            LogError::Truncated { index, offset } => write!(f, "{} is cut off at byte {offset} (truncated log)", what(index)),
+            LogError::Crc { index, offset } => write!(f, "{} at byte {offset} fails its CRC (corrupt log)", what(index)),
+            LogError::Decode { index, offset, reason } => write!(f, "{} at byte {offset} does not decode: {reason}", what(index)),
+            LogError::BadLength { index, offset, len } => write!(f, "{} at byte {offset} announces {len} bytes (corrupt log)", what(index)),
+        }
+    }
+}
+
+impl std::error::Error for LogError {}
+
+impl From<io::Error> for LogError {
+    fn from(e: io::Error) -> Self {
+        LogError::Io(e)
+    }
+}
+
+/// Appends records to a log; every record is flushed when written.
+pub struct LogWriter<W: Write> {
+    out: W,
+}
+
+impl LogWriter<BufWriter<File>> {
+    /// Creates (truncates) `path` and writes the header.
+    pub fn create(path: &Path, header: &LogHeader) -> Result<Self, LogError> {
+        let file = File::create(path)?;
+        LogWriter::new(BufWriter::new(file), header)
+    }
+}
+
+impl<W: Write> LogWriter<W> {
+    /// Writes the magic and the header to `out`.
+    pub fn new(mut out: W, header: &LogHeader) -> Result<Self, LogError> {
+        out.write_all(&LOG_MAGIC)?;
+        let mut w = LogWriter { out };
+        w.record(header)?;
+        Ok(w)
+    }
+
+    fn record<T: Serialize>(&mut self, value: &T) -> Result<(), LogError> {
+        let body = postcard::to_allocvec(value).map_err(|e| LogError::Io(io::Error::other(e)))?;
+        self.out.write_all(&(body.len() as u32).to_le_bytes())?;
+        self.out.write_all(&body)?;
+        self.out.write_all(&CRC.checksum(&body).to_le_bytes())?;
+        self.out.flush()?;
+        Ok(())
+    }
+
+    /// Appends one step.
+    pub fn step(&mut self, step: &StepRecord) -> Result<(), LogError> {
+        self.record(step)
+    }
+
+    /// The underlying writer.
+    pub fn into_inner(self) -> W {
+        self.out
+    }
+}
+
+/// A log read back: the header, every complete step, and where reading stopped.
+#[derive(Debug)]
+pub struct StepLog {
+    pub header: LogHeader,
+    pub steps: Vec<StepRecord>,
+    /// `Some` when the file ended in the middle of a record (the steps before it are intact).
+    pub truncated: Option<LogError>,
+}
+
+fn read_record(bytes: &[u8], pos: &mut usize, index: usize) -> Result<Option<Vec<u8>>, LogError> {
+    let offset = *pos as u64;
+    if *pos == bytes.len() {
+        return Ok(None);
+    }
+    let Some(len_bytes) = bytes.get(*pos..*pos + 4) else {
+        return Err(LogError::Truncated { index, offset });
+    };
+    let len = u32::from_le_bytes(len_bytes.try_into().unwrap_or([0; 4]));
+    if len > MAX_RECORD {
+        return Err(LogError::BadLength { index, offset, len });
+    }
+    let end = *pos + 4 + len as usize + 4;
+    let Some(rec) = bytes.get(*pos + 4..end) else {
+        return Err(LogError::Truncated { index, offset });
+    };
+    let (body, crc) = rec.split_at(len as usize);
+    if CRC.checksum(body).to_le_bytes() != crc {
+        return Err(LogError::Crc { index, offset });
+    }
+    *pos = end;
+    Ok(Some(body.to_vec()))
+}
+
+impl StepLog {
+    /// Reads a whole log. A cut-off last record is reported in `truncated`;
+    /// any other damage (bad CRC, undecodable record) is an error naming the record.
+    pub fn read(path: &Path) -> Result<StepLog, LogError> {
+        let mut bytes = Vec::new();
+        BufReader::new(File::open(path)?).read_to_end(&mut bytes)?;
+        Self::parse(&bytes)
+    }
+
+    /// [`StepLog::read`] from memory.
+    pub fn parse(bytes: &[u8]) -> Result<StepLog, LogError> {
+        if bytes.get(..8) != Some(&LOG_MAGIC[..]) {
+            return Err(LogError::BadMagic);
+        }
+        let mut pos = 8usize;
+        let header_bytes = read_record(bytes, &mut pos, 0)?.ok_or(LogError::Truncated { index: 0, offset: 8 })?;
+        let header: LogHeader = postcard::from_bytes(&header_bytes).map_err(|e| LogError::Decode {
+            index: 0,
+            offset: 8,
+            reason: e.to_string(),
+        })?;
+        if header.version != LOG_VERSION {
+            return Err(LogError::UnsupportedVersion(header.version));
+        }
+        let mut steps = Vec::new();
+        loop {
+            let index = steps.len() + 1;
+            let offset = pos as u64;
+            match read_record(bytes, &mut pos, index) {
+                Ok(None) => return Ok(StepLog { header, steps, truncated: None }),
+                Ok(Some(body)) => {
+                    let step: StepRecord = postcard::from_bytes(&body).map_err(|e| LogError::Decode {
+                        index,
+                        offset,
+                        reason: e.to_string(),
+                    })?;
+                    steps.push(step);
+                }
+                Err(e @ LogError::Truncated { .. }) => return Ok(StepLog { header, steps, truncated: Some(e) }),
+                Err(e) => return Err(e),
+            }
+        }
+    }
+}
