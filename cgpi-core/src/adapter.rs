@@ -18,7 +18,7 @@ use crate::memory::{MemoryEntry, VerificationMemory};
 use crate::optim::{optimizer_step, OptimizerState};
 use crate::policy::{evaluate, PolicyEval};
 use crate::proposal;
-use crate::report::{Counters, UpdateOutcome, UpdateReport};
+use crate::report::{canonical, Counters, UpdateOutcome, UpdateReport};
 use crate::reranker::Params;
 use crate::retention::{self, Measurements};
 use crate::step::{
@@ -143,12 +143,12 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         let mut scores = Scores {
             logits: Vec::new(),
             probs: Vec::new(),
-            drift: ev.drift,
+            drift: canonical(ev.drift),
         };
         for (&z, &lp) in ev.logits().iter().zip(ev.log_pit()) {
             // Cannot fail: at most N candidates were validated.
-            let _ = scores.logits.push(z);
-            let _ = scores.probs.push(libm::expf(lp));
+            let _ = scores.logits.push(canonical(z));
+            let _ = scores.probs.push(canonical(libm::expf(lp)));
         }
         Ok(scores)
     }
@@ -196,7 +196,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         self.pending = None;
         let report = UpdateReport {
             memory_len: self.memory.len() as u16,
-            ..report
+            ..report.canonical()
         };
         self.counters.record(&report);
         Ok(report)

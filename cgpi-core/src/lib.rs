@@ -66,7 +66,9 @@
 //! every transcendental comes from `libm`, and Rust never fuses or reorders
 //! float operations, so the same inputs give the same bits on x86-64 and on
 //! a Cortex-M4F. The initial reranker comes from an integer PRNG
-//! ([`rng::SplitMix64`]).
+//! ([`rng::SplitMix64`]). The one thing hardware does differently is the
+//! sign and payload of a NaN, so every NaN in a reported value is made
+//! [`report::canonical`] (`0x7fc00000`); NaN never enters the state.
 //!
 //! ## Where the spec left a choice
 //!

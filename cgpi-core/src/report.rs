@@ -50,6 +50,32 @@ pub struct UpdateReport {
     pub memory_len: u16,
 }
 
+/// The one NaN every output uses. NaN results keep their hardware's sign and
+/// payload (x86-64 produces `0xffc00000`, a Cortex-M4F `0x7fc00000`), so
+/// every reported float goes through this to stay bit-identical across
+/// targets. NaN never reaches the adapter's state.
+pub fn canonical(x: f32) -> f32 {
+    if x.is_nan() {
+        f32::NAN
+    } else {
+        x
+    }
+}
+
+impl UpdateReport {
+    /// The report with every NaN made [`canonical`].
+    pub fn canonical(self) -> Self {
+        UpdateReport {
+            credit: canonical(self.credit),
+            clipped_credit: canonical(self.clipped_credit),
+            drift: canonical(self.drift),
+            delta: self.delta.map(canonical),
+            candidate_drift: self.candidate_drift.map(canonical),
+            ..self
+        }
+    }
+}
+
 /// Running counts since the adapter was created (kept across episodes and
 /// part of the exported state). Rejected inputs are not counted here, so a
 /// rejected input leaves the state bit-identical; the firmware counts them.
