@@ -10,7 +10,9 @@ use std::io::Write;
 use cgpi_core::{Adapter, Candidate, Outcome, Scores, UpdateReport};
 
 use crate::link::{Link, LinkError, Transport};
-use crate::steplog::{LogCandidate, LogError, LogHeader, LogScores, LogWriter, Oracle, StepRecord, LOG_VERSION};
+use crate::steplog::{
+    LogCandidate, LogError, LogHeader, LogScores, LogWriter, Oracle, StepRecord, LOG_VERSION,
+};
 
 /// An error of an engine: the adapter refused the input, or the link failed.
 #[derive(Debug)]
@@ -20,7 +22,11 @@ pub enum EngineError {
     Link(LinkError),
     Log(LogError),
     /// A candidate's feature count does not match the engine's `F`.
-    FeatureWidth { candidate: usize, expected: usize, got: usize },
+    FeatureWidth {
+        candidate: usize,
+        expected: usize,
+        got: usize,
+    },
     Other(String),
 }
 
@@ -31,8 +37,15 @@ impl fmt::Display for EngineError {
             EngineError::Observe(e) => write!(f, "observe refused: {e}"),
             EngineError::Link(e) => write!(f, "{e}"),
             EngineError::Log(e) => write!(f, "step log: {e}"),
-            EngineError::FeatureWidth { candidate, expected, got } => {
-                write!(f, "candidate {candidate} has {got} features, the adapter takes {expected}")
+            EngineError::FeatureWidth {
+                candidate,
+                expected,
+                got,
+            } => {
+                write!(
+                    f,
+                    "candidate {candidate} has {got} features, the adapter takes {expected}"
+                )
             }
             EngineError::Other(s) => f.write_str(s),
         }
@@ -44,11 +57,15 @@ impl std::error::Error for EngineError {}
 impl From<LinkError> for EngineError {
     fn from(e: LinkError) -> Self {
         match e {
-            LinkError::Device(cgpi_core::wire::WireError::Handler(cgpi_core::wire::HandlerError::Decide(d))) => EngineError::Decide(d),
-            LinkError::Device(cgpi_core::wire::WireError::Handler(cgpi_core::wire::HandlerError::Observe(o))) => EngineError::Observe(o),
-            LinkError::Device(cgpi_core::wire::WireError::Handler(cgpi_core::wire::HandlerError::WrongPhase)) => {
-                EngineError::Observe(cgpi_core::ObserveError::NoPendingDecision)
-            }
+            LinkError::Device(cgpi_core::wire::WireError::Handler(
+                cgpi_core::wire::HandlerError::Decide(d),
+            )) => EngineError::Decide(d),
+            LinkError::Device(cgpi_core::wire::WireError::Handler(
+                cgpi_core::wire::HandlerError::Observe(o),
+            )) => EngineError::Observe(o),
+            LinkError::Device(cgpi_core::wire::WireError::Handler(
+                cgpi_core::wire::HandlerError::WrongPhase,
+            )) => EngineError::Observe(cgpi_core::ObserveError::NoPendingDecision),
             other => EngineError::Link(other),
         }
     }
@@ -90,7 +107,9 @@ pub trait Engine<const N: usize, const F: usize> {
     fn dims(&self) -> [u16; 5];
 }
 
-impl<const N: usize, const F: usize, const H: usize, const M: usize> Engine<N, F> for Adapter<N, F, H, M> {
+impl<const N: usize, const F: usize, const H: usize, const M: usize> Engine<N, F>
+    for Adapter<N, F, H, M>
+{
     fn begin_episode(&mut self) -> Result<(), EngineError> {
         Adapter::begin_episode(self);
         Ok(())
@@ -106,7 +125,10 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Engine<N, F
     }
     fn state(&mut self) -> Result<Vec<u8>, EngineError> {
         let mut buf = vec![0u8; self.state_len()];
-        let n = self.export_state(&mut buf).map_err(|e| EngineError::Other(e.to_string()))?.len();
+        let n = self
+            .export_state(&mut buf)
+            .map_err(|e| EngineError::Other(e.to_string()))?
+            .len();
         buf.truncate(n);
         Ok(buf)
     }
@@ -140,14 +162,18 @@ impl<T: Transport, const N: usize, const F: usize> Engine<N, F> for Link<T, N, F
         config_of_blob(&blob)
     }
     fn dims(&self) -> [u16; 5] {
-        self.info().map(|i| i.dims).unwrap_or([N as u16, F as u16, 0, 4, 0])
+        self.info()
+            .map(|i| i.dims)
+            .unwrap_or([N as u16, F as u16, 0, 4, 0])
     }
 }
 
 /// The configuration stored in a state blob (header, then the adapter's first field).
 pub fn config_of_blob(blob: &[u8]) -> Result<cgpi_core::Config, EngineError> {
-    let (_, rest) = postcard::take_from_bytes::<cgpi_core::StateHeader>(blob).map_err(|e| EngineError::Other(format!("state header: {e}")))?;
-    let (config, _) = postcard::take_from_bytes::<cgpi_core::Config>(rest).map_err(|e| EngineError::Other(format!("state config: {e}")))?;
+    let (_, rest) = postcard::take_from_bytes::<cgpi_core::StateHeader>(blob)
+        .map_err(|e| EngineError::Other(format!("state header: {e}")))?;
+    let (config, _) = postcard::take_from_bytes::<cgpi_core::Config>(rest)
+        .map_err(|e| EngineError::Other(format!("state config: {e}")))?;
     Ok(config)
 }
 
@@ -163,7 +189,11 @@ pub struct Recorder<E, W: Write> {
 
 impl<E, W: Write> Recorder<E, W> {
     /// Wraps `engine`; with `out`, writes a log whose header is taken from the engine now.
-    pub fn new<const N: usize, const F: usize>(mut engine: E, out: Option<W>, writer: &str) -> Result<Self, EngineError>
+    pub fn new<const N: usize, const F: usize>(
+        mut engine: E,
+        out: Option<W>,
+        writer: &str,
+    ) -> Result<Self, EngineError>
     where
         E: Engine<N, F>,
     {
@@ -199,7 +229,10 @@ impl<E, W: Write> Recorder<E, W> {
         Ok(())
     }
 
-    pub fn decide<const N: usize, const F: usize>(&mut self, candidates: &[Candidate<F>]) -> Result<Scores<N>, EngineError>
+    pub fn decide<const N: usize, const F: usize>(
+        &mut self,
+        candidates: &[Candidate<F>],
+    ) -> Result<Scores<N>, EngineError>
     where
         E: Engine<N, F>,
     {
@@ -212,7 +245,10 @@ impl<E, W: Write> Recorder<E, W> {
         Ok(scores)
     }
 
-    pub fn observe<const N: usize, const F: usize>(&mut self, outcome: &Outcome) -> Result<UpdateReport, EngineError>
+    pub fn observe<const N: usize, const F: usize>(
+        &mut self,
+        outcome: &Outcome,
+    ) -> Result<UpdateReport, EngineError>
     where
         E: Engine<N, F>,
     {

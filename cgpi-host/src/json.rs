@@ -7,7 +7,9 @@
 //! to the same bits; NaN and infinities are written as the strings `"NaN"`,
 //! `"inf"` and `"-inf"`. Must not touch: the binary log format.
 
-use cgpi_core::{CandidateKind, CreditKind, Outcome, RollbackReason, SkipReason, UpdateOutcome, UpdateReport};
+use cgpi_core::{
+    CandidateKind, CreditKind, Outcome, RollbackReason, SkipReason, UpdateOutcome, UpdateReport,
+};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::steplog::{LogCandidate, LogHeader, LogScores, Oracle, StepRecord};
@@ -74,9 +76,9 @@ pub mod jf32_4 {
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[f32; 4], D::Error> {
         let v = jf32_vec::deserialize(d)?;
-        v.as_slice()
-            .try_into()
-            .map_err(|_| serde::de::Error::custom(format!("expected 4 evidence values, got {}", v.len())))
+        v.as_slice().try_into().map_err(|_| {
+            serde::de::Error::custom(format!("expected 4 evidence values, got {}", v.len()))
+        })
     }
 }
 
@@ -292,10 +294,14 @@ impl TryFrom<&JsonReport> for UpdateReport {
                     .ok_or_else(|| format!("rollback reason {r:?}"))?,
             ),
             ("skipped", Some(r)) => UpdateOutcome::Skipped(
-                [SkipReason::Disabled, SkipReason::WeakCredit, SkipReason::Drifted]
-                    .into_iter()
-                    .find(|x| skip_name(*x) == r)
-                    .ok_or_else(|| format!("skip reason {r:?}"))?,
+                [
+                    SkipReason::Disabled,
+                    SkipReason::WeakCredit,
+                    SkipReason::Drifted,
+                ]
+                .into_iter()
+                .find(|x| skip_name(*x) == r)
+                .ok_or_else(|| format!("skip reason {r:?}"))?,
             ),
             (o, r) => return Err(format!("outcome {o:?} with reason {r:?}")),
         };
@@ -372,7 +378,11 @@ impl JsonStep {
                 grounded: self.grounded,
             },
             scores: self.scores.as_ref().map(LogScores::from),
-            report: self.report.as_ref().map(UpdateReport::try_from).transpose()?,
+            report: self
+                .report
+                .as_ref()
+                .map(UpdateReport::try_from)
+                .transpose()?,
             oracle: self.oracle.map(|o| Oracle {
                 progress: o.progress,
                 distance_to_goal: o.distance_to_goal,

@@ -6,9 +6,12 @@
 //! (see the README's roadmap).
 
 pub mod bridge;
+pub mod config_file;
 pub mod engine;
 pub mod json;
 pub mod link;
 pub mod qemu;
+pub mod replay;
 pub mod steplog;
+pub mod summary;
 pub mod synthetic;

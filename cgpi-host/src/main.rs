@@ -1,17 +1,32 @@
 //! `cgpi`: the command line of the CGPI host tools.
+//!
+//! Exit status: 0 success; 1 `replay --check` found a difference; 2 usage,
+//! I/O, format or device errors.
 
+use std::fs::File;
+use std::io::{self, BufRead, BufWriter, IsTerminal, Write};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::time::Duration;
 
 use cgpi_core::profile::FirmwareAdapter;
-use cgpi_core::{Config, RollbackReason, SkipReason};
+use cgpi_core::{Adapter, Config, RollbackReason, SkipReason};
+use cgpi_host::config_file::FileConfig;
+use cgpi_host::engine::{Engine, Recorder};
+use cgpi_host::json::{unhex, JsonHeader, JsonStep};
+use cgpi_host::link::{Link, LinkOptions, SerialTransport};
+use cgpi_host::replay::replay;
+use cgpi_host::steplog::{LogHeader, LogWriter, Oracle, StepLog, LOG_VERSION};
 use cgpi_host::synthetic::{argmax, make_step, Difficulty, Episode, Rng};
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
 #[command(
     name = "cgpi",
     version,
-    about = "Credit-Guided Policy Improvement: host tools"
+    about = "Credit-Guided Policy Improvement: host tools",
+    propagate_version = true
 )]
 struct Cli {
     #[command(subcommand)]
@@ -21,24 +36,156 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Streams synthetic episodes through a frozen policy and through CGPI side by side.
-    Demo {
-        /// Number of episodes in the stream.
-        #[arg(long, default_value_t = 300)]
-        episodes: u32,
-        /// Seed of the episode stream.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Weight of the progress-unrelated appearance feature in the backbone's logits.
-        #[arg(long, default_value_t = Difficulty::default().shift)]
-        shift: f32,
-        /// Standard deviation of the grounded evidence noise.
-        #[arg(long, default_value_t = Difficulty::default().evidence_noise)]
-        noise: f32,
-        /// Print every update report.
+    Demo(DemoArgs),
+    /// Re-runs a step log's inputs, in process or on a device; checks or summarises.
+    Replay(ReplayArgs),
+    /// Writes a step log as JSON lines (header, then one object per step).
+    Export {
+        /// The step log.
+        log: PathBuf,
+        /// Output file (default: standard output).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// Builds a step log from JSON lines (outputs may be absent: then they are computed).
+    Import {
+        /// JSON lines as written by `cgpi export`.
+        input: PathBuf,
+        /// The step log to write.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Prints a short summary of a step log.
+    Inspect {
+        log: PathBuf,
+        /// Machine-readable output.
         #[arg(long)]
-        verbose: bool,
+        json: bool,
+    },
+    /// JSON lines on stdin/stdout for the perception computer, forwarded to the device.
+    Bridge(BridgeArgs),
+    /// Prints a device's Info and Stats.
+    Info {
+        /// Serial device, e.g. /dev/ttyACM0.
+        #[arg(long)]
+        device: PathBuf,
+        #[arg(long, default_value_t = 115_200)]
+        baud: u32,
+        #[arg(long)]
+        json: bool,
     },
 }
+
+#[derive(Args)]
+struct DemoArgs {
+    /// Number of episodes in the stream.
+    #[arg(long, default_value_t = 300)]
+    episodes: u32,
+    /// Seed of the episode stream.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Weight of the progress-unrelated appearance feature in the backbone's logits.
+    #[arg(long, default_value_t = Difficulty::default().shift)]
+    shift: f32,
+    /// Standard deviation of the grounded evidence noise.
+    #[arg(long, default_value_t = Difficulty::default().evidence_noise)]
+    noise: f32,
+    /// Record CGPI's run as a step log (with oracle progress for CPC/WUR).
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// Print every update report.
+    #[arg(long)]
+    verbose: bool,
+}
+
+#[derive(Args)]
+struct ReplayArgs {
+    /// The step log.
+    log: PathBuf,
+    /// What-if replay under this configuration (TOML; fields override the log's).
+    /// Starts from a fresh adapter under it; the logged actions are kept (open loop).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Replay on the device at this serial port instead of in process.
+    #[arg(long, conflicts_with = "qemu")]
+    device: Option<PathBuf>,
+    #[arg(long, default_value_t = 115_200)]
+    baud: u32,
+    /// Replay on the firmware booted in QEMU.
+    #[arg(long)]
+    qemu: bool,
+    /// Firmware ELF for --qemu (default: the one .ci/fw-build.sh built).
+    #[arg(long)]
+    firmware: Option<PathBuf>,
+    /// Compare every output bit for bit with the log (exit 1 at the first difference).
+    #[arg(long, conflicts_with = "config")]
+    check: bool,
+    /// Write the replayed steps as JSON lines here.
+    #[arg(long)]
+    trace: Option<PathBuf>,
+    /// Machine-readable result on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct BridgeArgs {
+    /// Serial device of the microcontroller.
+    #[arg(
+        long,
+        required_unless_present = "virtual_device",
+        conflicts_with = "virtual_device"
+    )]
+    device: Option<String>,
+    #[arg(long, default_value_t = 115_200)]
+    baud: u32,
+    /// Use the in-process device service instead of hardware.
+    #[arg(long = "virtual")]
+    virtual_device: bool,
+    /// Record a step log while running.
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// Configuration (TOML) sent to the device first.
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+/// A failure with its exit status.
+struct Failure(u8, String);
+
+impl<E: std::fmt::Display> From<E> for Failure {
+    fn from(e: E) -> Self {
+        Failure(2, e.to_string())
+    }
+}
+
+type Result<T> = std::result::Result<T, Failure>;
+
+fn progress(len: u64) -> ProgressBar {
+    if io::stderr().is_terminal() {
+        let bar = ProgressBar::new(len);
+        if let Ok(style) = ProgressStyle::with_template("{bar:40} {pos}/{len} steps {elapsed}") {
+            bar.set_style(style);
+        }
+        bar
+    } else {
+        ProgressBar::hidden()
+    }
+}
+
+fn read_log(path: &Path) -> Result<StepLog> {
+    let log = StepLog::read(path).map_err(|e| Failure(2, format!("{}: {e}", path.display())))?;
+    if let Some(t) = &log.truncated {
+        eprintln!(
+            "cgpi: warning: {}: {t}; the {} complete step records before it are used",
+            path.display(),
+            log.steps.len()
+        );
+    }
+    Ok(log)
+}
+
+// ---------------------------------------------------------------- demo
 
 fn mix(seed: u64, a: u64, b: u64) -> u64 {
     seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
@@ -55,19 +202,34 @@ impl Tally {
         if self.episodes == 0 {
             0.0
         } else {
-            100.0 * self.successes as f64 / self.episodes as f64
+            100.0 * f64::from(self.successes) / f64::from(self.episodes)
         }
     }
 }
 
-fn demo(episodes: u32, seed: u64, diff: Difficulty, verbose: bool) -> Result<(), String> {
-    let mut adapter = FirmwareAdapter::new(Config::default()).map_err(|e| e.to_string())?;
-    let block = (episodes / 6).max(1);
+fn demo(a: DemoArgs) -> Result<()> {
+    let diff = Difficulty {
+        shift: a.shift,
+        evidence_noise: a.noise,
+    };
+    let adapter = FirmwareAdapter::new(Config::default())?;
+    let out = a
+        .log
+        .as_deref()
+        .map(File::create)
+        .transpose()?
+        .map(BufWriter::new);
+    let mut cgpi = Recorder::new::<8, 8>(
+        adapter,
+        out,
+        concat!("cgpi demo ", env!("CARGO_PKG_VERSION")),
+    )?;
+    let block = (a.episodes / 6).max(1);
     let (mut frozen_all, mut cgpi_all) = (Tally::default(), Tally::default());
     let (mut frozen_blk, mut cgpi_blk) = (Tally::default(), Tally::default());
     println!(
-        "cgpi demo: {episodes} synthetic episodes, seed {seed}, shift {}, evidence noise {}",
-        diff.shift, diff.evidence_noise
+        "cgpi demo: {} synthetic episodes, seed {}, shift {}, evidence noise {}",
+        a.episodes, a.seed, diff.shift, diff.evidence_noise
     );
     println!(
         "(a toy stream standing in for the navigation simulator; see cgpi-host/src/synthetic.rs)\n"
@@ -84,29 +246,31 @@ fn demo(episodes: u32, seed: u64, diff: Difficulty, verbose: bool) -> Result<(),
         "cand.KL",
         "|V|"
     );
-    for ep in 0..episodes {
-        adapter.begin_episode();
+    for ep in 0..a.episodes {
+        cgpi.begin_episode::<8, 8>()?;
         for method in 0..2 {
-            let mut task_rng = Rng::new(mix(seed, u64::from(ep), 0));
+            let mut task_rng = Rng::new(mix(a.seed, u64::from(ep), 0));
             let mut episode = Episode::new(&mut task_rng);
             let mut t = 0u64;
             while !episode.done {
-                let mut step_rng = Rng::new(mix(seed, u64::from(ep), 1 + t));
+                let mut step_rng = Rng::new(mix(a.seed, u64::from(ep), 1 + t));
                 let step = make_step(&mut step_rng, episode.distance, diff);
                 let j = if method == 0 {
                     // The frozen backbone: argmax of pi0 is argmax of z0.
                     let z0: Vec<f32> = step.candidates.iter().map(|c| c.base_logit).collect();
                     argmax(&z0)
                 } else {
-                    let scores = adapter
-                        .decide(&step.candidates)
-                        .map_err(|e| e.to_string())?;
-                    argmax(&scores.probs)
+                    argmax(&cgpi.decide::<8, 8>(&step.candidates)?.probs)
                 };
+                let before = episode.distance;
                 let outcome = episode.execute(&mut step_rng, &step, j, diff);
                 if method == 1 {
-                    let report = adapter.observe(&outcome).map_err(|e| e.to_string())?;
-                    if verbose {
+                    cgpi.oracle = Some(Oracle {
+                        progress: before as f32 - episode.distance as f32,
+                        distance_to_goal: episode.distance as f32,
+                    });
+                    let report = cgpi.observe::<8, 8>(&outcome)?;
+                    if a.verbose {
                         println!("  ep {ep:>4} step {t:>2} action {j} {report:?}");
                     }
                 }
@@ -122,8 +286,8 @@ fn demo(episodes: u32, seed: u64, diff: Difficulty, verbose: bool) -> Result<(),
                 tally.successes += u32::from(episode.success);
             }
         }
-        if (ep + 1) % block == 0 || ep + 1 == episodes {
-            let c = adapter.counters();
+        if (ep + 1) % block == 0 || ep + 1 == a.episodes {
+            let c = cgpi.engine.counters();
             println!(
                 "{:>10} | {:>8.1}% {:>8.1}% | {:>9} {:>8} {:>8} {:>8} {:>8} {:>8}",
                 format!("{}-{}", ep + 1 - frozen_blk.episodes + 1, ep + 1),
@@ -134,13 +298,13 @@ fn demo(episodes: u32, seed: u64, diff: Difficulty, verbose: bool) -> Result<(),
                 c.rolled_back[RollbackReason::Warmup.index()],
                 c.rolled_back[RollbackReason::Verification.index()],
                 c.rolled_back[RollbackReason::CandidateKl.index()],
-                adapter.memory().len(),
+                cgpi.engine.memory().len(),
             );
             frozen_blk = Tally::default();
             cgpi_blk = Tally::default();
         }
     }
-    let c = adapter.counters();
+    let c = cgpi.engine.counters();
     println!(
         "\nsuccess rate over the stream: frozen {:.1}%, CGPI {:.1}%",
         frozen_all.rate(),
@@ -151,38 +315,424 @@ fn demo(episodes: u32, seed: u64, diff: Difficulty, verbose: bool) -> Result<(),
         c.observations,
         c.proposals,
         c.retained,
-        if c.proposals == 0 { 0.0 } else { 100.0 * c.retained as f64 / c.proposals as f64 },
+        if c.proposals == 0 { 0.0 } else { 100.0 * f64::from(c.retained) / f64::from(c.proposals) },
         c.skipped[SkipReason::WeakCredit.index()],
         c.skipped[SkipReason::Drifted.index()],
     );
-    println!("final state digest {:016x}", adapter.digest());
+    println!("final state digest {:016x}", cgpi.engine.digest());
+    if let Some(p) = &a.log {
+        println!("step log: {}", p.display());
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------- replay
+
+fn open_trace(path: &Option<PathBuf>) -> Result<Option<BufWriter<File>>> {
+    Ok(path
+        .as_deref()
+        .map(File::create)
+        .transpose()?
+        .map(BufWriter::new))
+}
+
+fn report_replay(
+    args: &ReplayArgs,
+    result: cgpi_host::replay::ReplayResult,
+    what_if: Option<&Config>,
+) -> Result<()> {
+    if args.json {
+        let v = serde_json::json!({
+            "steps": result.steps,
+            "identical": args.check.then_some(result.divergence.is_none()),
+            "divergence": result.divergence.as_ref().map(|d| serde_json::json!({
+                "step": d.step, "field": d.field, "logged": d.logged, "replayed": d.replayed })),
+            "unchecked": result.unchecked,
+            "final_digest": format!("{:016x}", result.final_digest),
+            "what_if_config": what_if,
+            "summary": result.summary,
+        });
+        println!("{v}");
+    } else {
+        if args.check {
+            match &result.divergence {
+                None => println!("identical: {} steps replayed bit for bit", result.steps),
+                Some(d) => println!("DIVERGED at {d}"),
+            }
+            if result.unchecked > 0 {
+                println!(
+                    "({} steps had no logged outputs to compare)",
+                    result.unchecked
+                );
+            }
+        } else {
+            println!("{} steps replayed", result.steps);
+        }
+        print!("{}", result.summary.render());
+        println!("final state digest {:016x}", result.final_digest);
+    }
+    match result.divergence {
+        Some(_) => Err(Failure(1, String::new())),
+        None => Ok(()),
+    }
+}
+
+fn replay_in_process<const N: usize, const F: usize, const H: usize, const M: usize>(
+    args: &ReplayArgs,
+    log: &StepLog,
+) -> Result<()> {
+    let mut adapter = Adapter::<N, F, H, M>::from_state(&log.header.initial_state)?;
+    let what_if = match &args.config {
+        Some(p) => {
+            let cfg = FileConfig::read(p)?
+                .apply(log.header.config, M)
+                .map_err(|e| Failure(2, format!("{}: {e}", p.display())))?;
+            adapter.reconfigure(cfg)?;
+            Some(cfg)
+        }
+        None => None,
+    };
+    let mut trace = open_trace(&args.trace)?;
+    let bar = progress(log.steps.len() as u64);
+    let result = replay::<N, F, _>(
+        &mut adapter,
+        log,
+        args.check,
+        trace.as_mut().map(|t| t as &mut dyn Write),
+        &bar,
+    )?;
+    bar.finish_and_clear();
+    report_replay(args, result, what_if.as_ref())
+}
+
+fn replay_on_device(args: &ReplayArgs, log: &StepLog) -> Result<()> {
+    if log.header.dims != FirmwareAdapter::DIMS {
+        return Err(Failure(
+            2,
+            format!(
+                "the log's dims {:?} are not the firmware profile's {:?}",
+                log.header.dims,
+                FirmwareAdapter::DIMS
+            ),
+        ));
+    }
+    let _qemu;
+    let port = if args.qemu {
+        let elf = match &args.firmware {
+            Some(p) => p.clone(),
+            None => cgpi_host::qemu::find_firmware("cgpi-fw").map_err(|e| Failure(2, e))?,
+        };
+        let q = cgpi_host::qemu::Qemu::boot_on_pty(&elf);
+        let pty = q.pty.clone();
+        _qemu = Some(q);
+        pty
+    } else {
+        _qemu = None;
+        args.device
+            .as_ref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_default()
+    };
+    let options = LinkOptions {
+        timeout: Duration::from_millis(1500),
+        retries: 6,
+    };
+    let mut link: Link<SerialTransport, 8, 8> =
+        Link::connect(SerialTransport::open(&port, args.baud)?, options)?;
+    let what_if = match &args.config {
+        Some(p) => {
+            let cfg = FileConfig::read(p)?
+                .apply(log.header.config, 32)
+                .map_err(|e| Failure(2, format!("{}: {e}", p.display())))?;
+            link.configure(cfg)?;
+            Some(cfg)
+        }
+        None => {
+            link.put_state(&log.header.initial_state)?;
+            None
+        }
+    };
+    let mut trace = open_trace(&args.trace)?;
+    let bar = progress(log.steps.len() as u64);
+    let result = replay::<8, 8, _>(
+        &mut link,
+        log,
+        args.check,
+        trace.as_mut().map(|t| t as &mut dyn Write),
+        &bar,
+    )?;
+    bar.finish_and_clear();
+    report_replay(args, result, what_if.as_ref())
+}
+
+/// Calls `$body` with the adapter type of a supported profile.
+macro_rules! with_profile {
+    ($dims:expr, $f:ident ( $($arg:expr),* )) => {
+        match $dims {
+            [8, 8, 8, 4, 32] => $f::<8, 8, 8, 32>($($arg),*),
+            [16, 16, 16, 4, 64] => $f::<16, 16, 16, 64>($($arg),*),
+            other => Err(Failure(2, format!(
+                "unsupported dimensions [N, F, H, K, M] = {other:?}; this build supports [8, 8, 8, 4, 32] and [16, 16, 16, 4, 64]"
+            ))),
+        }
+    };
+}
+
+fn replay_cmd(args: ReplayArgs) -> Result<()> {
+    let log = read_log(&args.log)?;
+    if args.device.is_some() || args.qemu {
+        replay_on_device(&args, &log)
+    } else {
+        with_profile!(log.header.dims, replay_in_process(&args, &log))
+    }
+}
+
+// ---------------------------------------------------------------- export, import, inspect
+
+fn export(log: PathBuf, output: Option<PathBuf>) -> Result<()> {
+    let log = read_log(&log)?;
+    let mut out: Box<dyn Write> = match output {
+        Some(p) => Box::new(BufWriter::new(File::create(p)?)),
+        None => Box::new(BufWriter::new(io::stdout().lock())),
+    };
+    writeln!(
+        out,
+        "{}",
+        serde_json::to_string(&JsonHeader::from(&log.header))?
+    )?;
+    for (i, s) in log.steps.iter().enumerate() {
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string(&JsonStep::from_record(i, s))?
+        )?;
+    }
+    out.flush()?;
+    Ok(())
+}
+
+fn import_with<const N: usize, const F: usize, const H: usize, const M: usize>(
+    header: &JsonHeader,
+    steps: &[JsonStep],
+    output: &Path,
+) -> Result<()> {
+    let mut adapter = if header.initial_state.is_empty() {
+        Adapter::<N, F, H, M>::new(header.config)?
+    } else {
+        Adapter::<N, F, H, M>::from_state(
+            &unhex(&header.initial_state).map_err(|e| Failure(2, format!("initial_state: {e}")))?,
+        )?
+    };
+    let log_header = LogHeader {
+        version: LOG_VERSION,
+        dims: Adapter::<N, F, H, M>::DIMS,
+        config: *adapter.config(),
+        initial_state: Engine::<N, F>::state(&mut adapter)?,
+        writer: if header.writer.is_empty() {
+            concat!("cgpi import ", env!("CARGO_PKG_VERSION")).to_string()
+        } else {
+            header.writer.clone()
+        },
+    };
+    let mut w = LogWriter::create(output, &log_header)?;
+    let mut computed = 0;
+    for (i, js) in steps.iter().enumerate() {
+        let mut rec = js
+            .to_record()
+            .map_err(|e| Failure(2, format!("step {i}: {e}")))?;
+        // Run every step, so that computed outputs follow the right state.
+        if rec.begin_episode {
+            adapter.begin_episode();
+        }
+        let cands = cgpi_host::engine::to_core::<F>(&rec.candidates)
+            .map_err(|e| Failure(2, format!("step {i}: {e}")))?;
+        let scores = adapter
+            .decide(&cands)
+            .map_err(|e| Failure(2, format!("step {i}: {e}")))?;
+        let report = adapter
+            .observe(&rec.outcome)
+            .map_err(|e| Failure(2, format!("step {i}: {e}")))?;
+        if rec.scores.is_none() || rec.report.is_none() {
+            computed += 1;
+            rec.scores
+                .get_or_insert(cgpi_host::steplog::LogScores::from_core(&scores));
+            rec.report.get_or_insert(report);
+        }
+        w.step(&rec)?;
+    }
+    eprintln!(
+        "cgpi: wrote {} steps ({} with computed outputs) to {}",
+        steps.len(),
+        computed,
+        output.display()
+    );
+    Ok(())
+}
+
+fn import(input: PathBuf, output: PathBuf) -> Result<()> {
+    let file = io::BufReader::new(
+        File::open(&input).map_err(|e| Failure(2, format!("{}: {e}", input.display())))?,
+    );
+    let mut lines = file.lines();
+    let first = lines
+        .next()
+        .ok_or_else(|| Failure(2, format!("{}: empty file", input.display())))??;
+    let header: JsonHeader = serde_json::from_str(&first)
+        .map_err(|e| Failure(2, format!("{} line 1 (header): {e}", input.display())))?;
+    if header.format != "cgpi-step-log" {
+        return Err(Failure(
+            2,
+            format!(
+                "{} line 1: format {:?}, expected \"cgpi-step-log\"",
+                input.display(),
+                header.format
+            ),
+        ));
+    }
+    let mut steps = Vec::new();
+    for (n, line) in lines.enumerate() {
+        let line = line?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        steps.push(
+            serde_json::from_str::<JsonStep>(&line)
+                .map_err(|e| Failure(2, format!("{} line {}: {e}", input.display(), n + 2)))?,
+        );
+    }
+    with_profile!(header.dims, import_with(&header, &steps, &output))
+}
+
+fn inspect(path: PathBuf, json: bool) -> Result<()> {
+    let log = read_log(&path)?;
+    let mut summary = cgpi_host::summary::Summary::default();
+    let mut episodes = 0u64;
+    let mut with_outputs = 0u64;
+    let mut with_oracle = 0u64;
+    for s in &log.steps {
+        episodes += u64::from(s.begin_episode);
+        with_oracle += u64::from(s.oracle.is_some());
+        if let Some(r) = &s.report {
+            with_outputs += 1;
+            summary.add(r, s.oracle.as_ref());
+        }
+    }
+    let summary = summary.finish();
+    let h = &log.header;
+    if json {
+        let v = serde_json::json!({
+            "file": path.display().to_string(),
+            "version": h.version, "dims": h.dims, "writer": h.writer, "config": h.config,
+            "initial_state_bytes": h.initial_state.len(),
+            "steps": log.steps.len(), "episodes_begun": episodes,
+            "steps_with_outputs": with_outputs, "steps_with_oracle": with_oracle,
+            "truncated": log.truncated.as_ref().map(|t| t.to_string()),
+            "summary": summary,
+        });
+        println!("{v}");
+    } else {
+        println!(
+            "{}: CGPI step log v{}, written by {}",
+            path.display(),
+            h.version,
+            h.writer
+        );
+        println!(
+            "dims [N, F, H, K, M] = {:?}, initial state {} bytes",
+            h.dims,
+            h.initial_state.len()
+        );
+        println!("config: {:?}", h.config);
+        println!("{} steps, {episodes} episodes begun, {with_outputs} with outputs, {with_oracle} with oracle fields", log.steps.len());
+        if let Some(t) = &log.truncated {
+            println!("TRUNCATED: {t}");
+        }
+        print!("{}", summary.render());
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------- bridge, info
+
+fn bridge(a: BridgeArgs) -> Result<()> {
+    let config = a
+        .config
+        .as_deref()
+        .map(|p| {
+            FileConfig::read(p).and_then(|f| {
+                f.apply(Config::default(), 32)
+                    .map_err(|e| format!("{}: {e}", p.display()))
+            })
+        })
+        .transpose()?;
+    cgpi_host::bridge::run(cgpi_host::bridge::BridgeOptions {
+        device: a.device,
+        baud: a.baud,
+        virtual_device: a.virtual_device,
+        log: a.log,
+        config,
+    })
+    .map_err(|e| Failure(2, e))
+}
+
+fn info(device: PathBuf, baud: u32, json: bool) -> Result<()> {
+    let port = device.display().to_string();
+    let mut link: Link<SerialTransport, 8, 8> =
+        Link::connect(SerialTransport::open(&port, baud)?, LinkOptions::default())?;
+    let info = link.hello()?;
+    let stats = link.stats()?;
+    if json {
+        let v = serde_json::json!({
+            "protocol": info.protocol, "firmware": info.firmware, "dims": info.dims,
+            "max_request_frame": info.max_request_frame, "max_response_frame": info.max_response_frame,
+            "config_digest": format!("{:016x}", info.config_digest), "state_digest": format!("{:016x}", info.state_digest),
+            "stats": {
+                "frames_ok": stats.frames_ok, "frames_bad": stats.frames_bad, "duplicates": stats.duplicates,
+                "errors_by_code": stats.errors, "decisions": stats.decisions, "observations": stats.observations,
+                "proposals": stats.proposals, "retained": stats.retained,
+            }
+        });
+        println!("{v}");
+    } else {
+        println!(
+            "{port}: CGPI device, protocol {}, firmware {:?}",
+            info.protocol, info.firmware
+        );
+        println!(
+            "dims [N, F, H, K, M] = {:?}; frames up to {} B in, {} B out",
+            info.dims, info.max_request_frame, info.max_response_frame
+        );
+        println!(
+            "config digest {:016x}, state digest {:016x}",
+            info.config_digest, info.state_digest
+        );
+        println!(
+            "frames ok {}, bad {}, repeated {}; decisions {}, observations {}, proposals {}, retained {}",
+            stats.frames_ok, stats.frames_bad, stats.duplicates, stats.decisions, stats.observations, stats.proposals, stats.retained
+        );
+        println!("errors by code (PROTOCOL.md): {:?}", stats.errors);
+    }
     Ok(())
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Demo {
-            episodes,
-            seed,
-            shift,
-            noise,
-            verbose,
-        } => demo(
-            episodes,
-            seed,
-            Difficulty {
-                shift,
-                evidence_noise: noise,
-            },
-            verbose,
-        ),
+        Command::Demo(a) => demo(a),
+        Command::Replay(a) => replay_cmd(a),
+        Command::Export { log, output } => export(log, output),
+        Command::Import { input, output } => import(input, output),
+        Command::Inspect { log, json } => inspect(log, json),
+        Command::Bridge(a) => bridge(a),
+        Command::Info { device, baud, json } => info(device, baud, json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("cgpi: {e}");
-            ExitCode::from(2)
+        Err(Failure(code, msg)) => {
+            if !msg.is_empty() {
+                eprintln!("cgpi: {msg}");
+            }
+            ExitCode::from(code)
         }
     }
 }

@@ -130,13 +130,27 @@ pub enum LogError {
     /// A format version this build does not read.
     UnsupportedVersion(u16),
     /// Record `index` (0 = header) is cut off at byte `offset`.
-    Truncated { index: usize, offset: u64 },
+    Truncated {
+        index: usize,
+        offset: u64,
+    },
     /// Record `index` fails its CRC.
-    Crc { index: usize, offset: u64 },
+    Crc {
+        index: usize,
+        offset: u64,
+    },
     /// Record `index` does not decode.
-    Decode { index: usize, offset: u64, reason: String },
+    Decode {
+        index: usize,
+        offset: u64,
+        reason: String,
+    },
     /// Record `index` announces an impossible length.
-    BadLength { index: usize, offset: u64, len: u32 },
+    BadLength {
+        index: usize,
+        offset: u64,
+        len: u32,
+    },
 }
 
 impl fmt::Display for LogError {
@@ -151,11 +165,34 @@ impl fmt::Display for LogError {
         match self {
             LogError::Io(e) => write!(f, "{e}"),
             LogError::BadMagic => f.write_str("not a CGPI step log (bad magic)"),
-            LogError::UnsupportedVersion(v) => write!(f, "step log format version {v} is not supported (this build reads {LOG_VERSION})"),
-            LogError::Truncated { index, offset } => write!(f, "{} is cut off at byte {offset} (truncated log)", what(index)),
-            LogError::Crc { index, offset } => write!(f, "{} at byte {offset} fails its CRC (corrupt log)", what(index)),
-            LogError::Decode { index, offset, reason } => write!(f, "{} at byte {offset} does not decode: {reason}", what(index)),
-            LogError::BadLength { index, offset, len } => write!(f, "{} at byte {offset} announces {len} bytes (corrupt log)", what(index)),
+            LogError::UnsupportedVersion(v) => write!(
+                f,
+                "step log format version {v} is not supported (this build reads {LOG_VERSION})"
+            ),
+            LogError::Truncated { index, offset } => write!(
+                f,
+                "{} is cut off at byte {offset} (truncated log)",
+                what(index)
+            ),
+            LogError::Crc { index, offset } => write!(
+                f,
+                "{} at byte {offset} fails its CRC (corrupt log)",
+                what(index)
+            ),
+            LogError::Decode {
+                index,
+                offset,
+                reason,
+            } => write!(
+                f,
+                "{} at byte {offset} does not decode: {reason}",
+                what(index)
+            ),
+            LogError::BadLength { index, offset, len } => write!(
+                f,
+                "{} at byte {offset} announces {len} bytes (corrupt log)",
+                what(index)
+            ),
         }
     }
 }
@@ -258,12 +295,16 @@ impl StepLog {
             return Err(LogError::BadMagic);
         }
         let mut pos = 8usize;
-        let header_bytes = read_record(bytes, &mut pos, 0)?.ok_or(LogError::Truncated { index: 0, offset: 8 })?;
-        let header: LogHeader = postcard::from_bytes(&header_bytes).map_err(|e| LogError::Decode {
+        let header_bytes = read_record(bytes, &mut pos, 0)?.ok_or(LogError::Truncated {
             index: 0,
             offset: 8,
-            reason: e.to_string(),
         })?;
+        let header: LogHeader =
+            postcard::from_bytes(&header_bytes).map_err(|e| LogError::Decode {
+                index: 0,
+                offset: 8,
+                reason: e.to_string(),
+            })?;
         if header.version != LOG_VERSION {
             return Err(LogError::UnsupportedVersion(header.version));
         }
@@ -272,16 +313,29 @@ impl StepLog {
             let index = steps.len() + 1;
             let offset = pos as u64;
             match read_record(bytes, &mut pos, index) {
-                Ok(None) => return Ok(StepLog { header, steps, truncated: None }),
+                Ok(None) => {
+                    return Ok(StepLog {
+                        header,
+                        steps,
+                        truncated: None,
+                    })
+                }
                 Ok(Some(body)) => {
-                    let step: StepRecord = postcard::from_bytes(&body).map_err(|e| LogError::Decode {
-                        index,
-                        offset,
-                        reason: e.to_string(),
-                    })?;
+                    let step: StepRecord =
+                        postcard::from_bytes(&body).map_err(|e| LogError::Decode {
+                            index,
+                            offset,
+                            reason: e.to_string(),
+                        })?;
                     steps.push(step);
                 }
-                Err(e @ LogError::Truncated { .. }) => return Ok(StepLog { header, steps, truncated: Some(e) }),
+                Err(e @ LogError::Truncated { .. }) => {
+                    return Ok(StepLog {
+                        header,
+                        steps,
+                        truncated: Some(e),
+                    })
+                }
                 Err(e) => return Err(e),
             }
         }
