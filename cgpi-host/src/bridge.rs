@@ -1,7 +1,74 @@
 //! `cgpi bridge`: JSON lines on stdin/stdout for the perception computer.
-//! (Being written: see BRIDGE.md once it lands.)
+//!
+//! Owns: the bridge's request/response schema (documented, with examples, in
+//! `cgpi-host/BRIDGE.md`), the ordering rules that keep its step log
+//! replayable, and the choice of engine: the microcontroller over a serial
+//! port ([`connect_device`]) or the same device service in this process
+//! ([`virtual_link`]), both through the wire protocol. Must not touch: the
+//! method; scores and reports are whatever the device computed.
+//!
+//! A [`Session`] reads one JSON object per line and answers each line with
+//! exactly one JSON object on one line, flushed at once. Every step that
+//! reached the device is recorded by a [`Recorder`]: only complete
+//! `decide`/`observe` pairs are steps, so the bridge refuses a second
+//! `decide` (or a `begin_episode`) while a decision waits for its `observe`,
+//! instead of letting the device drop it silently. A refused request leaves
+//! the device and the log unchanged, and the bridge keeps serving. Only a
+//! broken link or an unwritable log ends the session (after an error answer
+//! with `"fatal": true`), since the device state is then no longer known to
+//! match the log.
 
+use std::fmt;
+use std::fs::File;
+use std::io::{self, BufRead, BufWriter, Write};
 use std::path::PathBuf;
+use std::time::Duration;
+
+use cgpi_core::wire::{self, DeviceService, Info, Stats, PROTOCOL_VERSION};
+use cgpi_core::{Adapter, Config, Outcome};
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+
+use crate::engine::{to_core, Engine, EngineError, Recorder};
+use crate::json::{self, JsonCandidate, JsonOracle, JsonReport, JsonScores};
+use crate::link::{InProcess, Link, LinkError, LinkOptions, SerialTransport, Transport};
+use crate::steplog::{LogCandidate, LogScores, Oracle};
+
+/// Candidates per step of the firmware profile the bridge serves.
+pub const N: usize = 8;
+/// Reranker features per candidate.
+pub const F: usize = 8;
+/// Hidden units of the reranker.
+pub const H: usize = 8;
+/// Verification memory entries.
+pub const M: usize = 32;
+/// Receive buffer of the virtual device (the largest request frame).
+pub const RX: usize = wire::request_frame_len::<N, F>();
+/// Transmit buffer of the virtual device (the largest response frame).
+pub const TX: usize = wire::response_frame_len::<N>();
+/// State staging buffer of the virtual device (the largest state blob).
+pub const STATE: usize = wire::state_blob_len::<N, F, H, M>();
+
+/// The device service of `--virtual`: the firmware's, in this process.
+pub type VirtualService = DeviceService<N, F, H, M, RX, TX, STATE>;
+/// The transport of `--virtual`.
+pub type VirtualTransport = InProcess<N, F, H, M, RX, TX, STATE>;
+/// The engine of `--virtual`.
+pub type VirtualLink = Link<VirtualTransport, N, F>;
+/// The engine of `--device`.
+pub type DeviceLink = Link<SerialTransport, N, F>;
+
+/// Timeouts of the serial link: generous enough for a device that is still
+/// booting when the handshake starts.
+pub const DEVICE_LINK_OPTIONS: LinkOptions = LinkOptions {
+    timeout: Duration::from_secs(2),
+    retries: 4,
+};
+
+/// The error kinds of a response with `"ok": false`, as documented in BRIDGE.md.
+pub const ERROR_KINDS: [&str; 8] = [
+    "parse", "request", "sequence", "decide", "observe", "device", "link", "log",
+];
 
 /// Options of `cgpi bridge`.
 #[derive(Clone, Debug)]
@@ -17,7 +84,659 @@ pub struct BridgeOptions {
     pub config: Option<cgpi_core::Config>,
 }
 
+/// What the bridge needs of an engine beyond [`Engine`]: the device's
+/// `Info` and counters.
+pub trait BridgeEngine<const N: usize, const F: usize>: Engine<N, F> {
+    /// The device's `Info` (a fresh handshake for a link).
+    fn hello(&mut self) -> Result<Info, EngineError>;
+    /// The device's counters.
+    fn stats(&mut self) -> Result<Stats, EngineError>;
+}
+
+impl<T: Transport, const N: usize, const F: usize> BridgeEngine<N, F> for Link<T, N, F> {
+    fn hello(&mut self) -> Result<Info, EngineError> {
+        Ok(Link::hello(self)?)
+    }
+    fn stats(&mut self) -> Result<Stats, EngineError> {
+        Ok(Link::stats(self)?)
+    }
+}
+
+/// A bare adapter, without any wire in between (tests; what a device
+/// service around it would report).
+impl<const N: usize, const F: usize, const H: usize, const M: usize> BridgeEngine<N, F>
+    for Adapter<N, F, H, M>
+{
+    fn hello(&mut self) -> Result<Info, EngineError> {
+        Ok(Info {
+            protocol: PROTOCOL_VERSION,
+            firmware: host_version(),
+            dims: Self::DIMS,
+            max_request_frame: wire::request_frame_len::<N, F>() as u32,
+            max_response_frame: wire::response_frame_len::<N>() as u32,
+            config_digest: cgpi_core::state::fnv1a(Adapter::config(self)),
+            state_digest: Adapter::digest(self),
+        })
+    }
+    fn stats(&mut self) -> Result<Stats, EngineError> {
+        let c = self.counters();
+        Ok(Stats {
+            decisions: c.decisions,
+            observations: c.observations,
+            proposals: c.proposals,
+            retained: c.retained,
+            ..Stats::default()
+        })
+    }
+}
+
+/// This crate's version as `[major, minor, patch]` (the "firmware" version of
+/// the virtual device).
+pub fn host_version() -> [u16; 3] {
+    [
+        env!("CARGO_PKG_VERSION_MAJOR").parse().unwrap_or(0),
+        env!("CARGO_PKG_VERSION_MINOR").parse().unwrap_or(0),
+        env!("CARGO_PKG_VERSION_PATCH").parse().unwrap_or(0),
+    ]
+}
+
+/// A fresh in-process device service (default configuration) behind a
+/// link, handshaken, then configured with `config` if given: the same wire
+/// path as a microcontroller, without one.
+pub fn virtual_link(config: Option<Config>) -> Result<VirtualLink, String> {
+    let adapter = Adapter::<N, F, H, M>::new(Config::default()).map_err(|e| e.to_string())?;
+    let service = VirtualService::new(adapter, host_version());
+    let mut link = Link::connect(InProcess::new(service), LinkOptions::default())
+        .map_err(|e| format!("virtual device: {e}"))?;
+    if let Some(config) = config {
+        link.configure(config)
+            .map_err(|e| format!("virtual device refused the configuration: {e}"))?;
+    }
+    Ok(link)
+}
+
+/// Opens the microcontroller's serial port, performs the handshake, then
+/// sends `config` if given (a fresh adapter under it). Without `config` the
+/// device keeps its current state, which the step log's header records.
+pub fn connect_device(path: &str, baud: u32, config: Option<Config>) -> Result<DeviceLink, String> {
+    let transport = SerialTransport::open(path, baud).map_err(|e| e.to_string())?;
+    let mut link = Link::connect(transport, DEVICE_LINK_OPTIONS)
+        .map_err(|e| format!("handshake with the device on {path}: {e}"))?;
+    if let Some(config) = config {
+        link.configure(config)
+            .map_err(|e| format!("the device on {path} refused the configuration: {e}"))?;
+    }
+    Ok(link)
+}
+
+/// Counters of a bridge session.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SessionCounts {
+    /// Lines received (including the one being answered).
+    pub requests: u64,
+    /// Lines answered with `"ok": false`.
+    pub errors: u64,
+    /// Steps (observed decisions) recorded.
+    pub steps: u64,
+    /// Episodes begun.
+    pub episodes: u64,
+}
+
+/// The device's `Info`, with digests as 16 hex digits.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct JsonInfo {
+    pub protocol: u16,
+    pub firmware: [u16; 3],
+    /// `[N, F, H, K, M]`.
+    pub dims: [u16; 5],
+    pub max_request_frame: u32,
+    pub max_response_frame: u32,
+    pub config_digest: String,
+    pub state_digest: String,
+}
+
+impl From<&Info> for JsonInfo {
+    fn from(i: &Info) -> Self {
+        JsonInfo {
+            protocol: i.protocol,
+            firmware: i.firmware,
+            dims: i.dims,
+            max_request_frame: i.max_request_frame,
+            max_response_frame: i.max_response_frame,
+            config_digest: digest_hex(i.config_digest),
+            state_digest: digest_hex(i.state_digest),
+        }
+    }
+}
+
+/// A digest as the bridge writes it: 16 lowercase hex digits.
+pub fn digest_hex(d: u64) -> String {
+    format!("{d:016x}")
+}
+
+/// The answer to one line.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Reply {
+    /// One JSON object, without the newline.
+    pub line: String,
+    /// `Some(reason)` when the session cannot go on (after this answer).
+    pub fatal: Option<String>,
+}
+
+/// Why a request failed.
+#[derive(Clone, Debug, PartialEq)]
+struct Failure {
+    kind: &'static str,
+    message: String,
+    fatal: bool,
+}
+
+impl Failure {
+    fn new(kind: &'static str, message: impl Into<String>) -> Self {
+        Failure {
+            kind,
+            message: message.into(),
+            fatal: false,
+        }
+    }
+}
+
+impl fmt::Display for Failure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} error: {}", self.kind, self.message)
+    }
+}
+
+impl From<EngineError> for Failure {
+    fn from(e: EngineError) -> Self {
+        let (kind, fatal) = match &e {
+            EngineError::Decide(_) | EngineError::FeatureWidth { .. } => ("decide", false),
+            EngineError::Observe(_) => ("observe", false),
+            // The device answered, with an error: it keeps serving, state unchanged.
+            EngineError::Link(LinkError::Device(_)) | EngineError::Other(_) => ("device", false),
+            // No answer, or a wrong one: the device state is unknown.
+            EngineError::Link(_) => ("link", true),
+            // The step happened but could not be recorded.
+            EngineError::Log(_) => ("log", true),
+        };
+        Failure {
+            kind,
+            message: e.to_string(),
+            fatal,
+        }
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DecideRequest {
+    candidates: Vec<JsonCandidate>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ObserveRequest {
+    action: u8,
+    #[serde(default, with = "json::jf32_4_opt")]
+    grounded: Option<[f32; 4]>,
+    #[serde(default)]
+    oracle: Option<JsonOracle>,
+}
+
+enum Request {
+    Hello,
+    BeginEpisode,
+    Decide(DecideRequest),
+    Observe(ObserveRequest),
+    Digest,
+    Stats,
+}
+
+/// The ops, in the order BRIDGE.md documents them.
+pub const OPS: [&str; 6] = [
+    "hello",
+    "begin_episode",
+    "decide",
+    "observe",
+    "digest",
+    "stats",
+];
+
+fn no_fields(op: &str, fields: &Map<String, Value>) -> Result<(), Failure> {
+    if fields.is_empty() {
+        Ok(())
+    } else {
+        let names: Vec<&str> = fields.keys().map(String::as_str).collect();
+        Err(Failure::new(
+            "request",
+            format!("`{op}` takes no fields besides `op` and `id`, got {names:?}"),
+        ))
+    }
+}
+
+fn fields_of<T: for<'de> Deserialize<'de>>(
+    op: &str,
+    fields: Map<String, Value>,
+) -> Result<T, Failure> {
+    serde_json::from_value(Value::Object(fields))
+        .map_err(|e| Failure::new("request", format!("`{op}`: {e}")))
+}
+
+/// Parses a line; the `id` is returned whenever the line is a JSON object.
+fn parse(line: &str) -> (Option<Value>, Result<Request, Failure>) {
+    if line.trim().is_empty() {
+        return (
+            None,
+            Err(Failure::new(
+                "parse",
+                "empty line (send one JSON object per line)",
+            )),
+        );
+    }
+    let mut fields = match serde_json::from_str::<Value>(line) {
+        Ok(Value::Object(map)) => map,
+        Ok(_) => {
+            return (
+                None,
+                Err(Failure::new("parse", "a request is a JSON object")),
+            )
+        }
+        Err(e) => {
+            let hint = if ["NaN", "Infinity"].iter().any(|w| line.contains(w)) {
+                " (write non-finite numbers as the strings \"NaN\", \"inf\", \"-inf\")"
+            } else {
+                ""
+            };
+            return (
+                None,
+                Err(Failure::new("parse", format!("not JSON: {e}{hint}"))),
+            );
+        }
+    };
+    let id = fields.remove("id");
+    let op = match fields.remove("op") {
+        Some(Value::String(op)) => op,
+        Some(other) => {
+            return (
+                id,
+                Err(Failure::new(
+                    "request",
+                    format!("`op` must be a string, got {other}"),
+                )),
+            )
+        }
+        None => {
+            return (
+                id,
+                Err(Failure::new(
+                    "request",
+                    format!("missing `op` (one of {OPS:?})"),
+                )),
+            )
+        }
+    };
+    let request = match op.as_str() {
+        "hello" => no_fields(&op, &fields).map(|()| Request::Hello),
+        "begin_episode" => no_fields(&op, &fields).map(|()| Request::BeginEpisode),
+        "decide" => fields_of(&op, fields).map(Request::Decide),
+        "observe" => fields_of(&op, fields).map(Request::Observe),
+        "digest" => no_fields(&op, &fields).map(|()| Request::Digest),
+        "stats" => no_fields(&op, &fields).map(|()| Request::Stats),
+        other => Err(Failure::new(
+            "request",
+            format!("unknown op {other:?} (one of {OPS:?})"),
+        )),
+    };
+    (id, request)
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
+}
+
+/// The fields of a response after `id` and `ok`.
+#[derive(Serialize)]
+#[serde(untagged)]
+enum Body {
+    Hello {
+        bridge: String,
+        device: String,
+        info: JsonInfo,
+    },
+    Begun {
+        #[serde(skip_serializing_if = "is_false")]
+        repeated: bool,
+    },
+    Scores {
+        scores: JsonScores,
+    },
+    Report {
+        step: u64,
+        report: JsonReport,
+    },
+    Digest {
+        digest: String,
+    },
+    Stats {
+        stats: Stats,
+        session: SessionCounts,
+    },
+    Error {
+        kind: &'static str,
+        error: String,
+        #[serde(skip_serializing_if = "is_false")]
+        fatal: bool,
+    },
+}
+
+#[derive(Serialize)]
+struct Response<'a> {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    id: Option<&'a Value>,
+    ok: bool,
+    #[serde(flatten)]
+    body: Body,
+}
+
+/// One bridge session: an engine, its step log, and the request rules.
+pub struct Session<E, W: Write, const N: usize, const F: usize> {
+    recorder: Recorder<E, W>,
+    device: String,
+    /// A decision waits for its observe.
+    pending: bool,
+    /// An episode was begun and no step has been recorded since.
+    fresh_episode: bool,
+    counts: SessionCounts,
+}
+
+impl<E: BridgeEngine<N, F>, W: Write, const N: usize, const F: usize> Session<E, W, N, F> {
+    /// A session on `engine`; with `log`, a step log whose header (initial
+    /// state and configuration) is taken from the engine now. `device`
+    /// names the engine in `hello` answers and in the log's writer field.
+    pub fn new(engine: E, log: Option<W>, device: &str) -> Result<Self, EngineError> {
+        let writer = format!("cgpi-host {} bridge ({device})", env!("CARGO_PKG_VERSION"));
+        Ok(Session {
+            recorder: Recorder::new::<N, F>(engine, log, &writer)?,
+            device: device.to_string(),
+            pending: false,
+            fresh_episode: false,
+            counts: SessionCounts::default(),
+        })
+    }
+
+    /// The engine.
+    pub fn engine_mut(&mut self) -> &mut E {
+        &mut self.recorder.engine
+    }
+
+    /// The counters so far.
+    pub fn counts(&self) -> SessionCounts {
+        self.counts
+    }
+
+    /// True while a decision waits for its observe.
+    pub fn pending(&self) -> bool {
+        self.pending
+    }
+
+    /// Answers one line (without its newline; surrounding whitespace is ignored).
+    pub fn handle_line(&mut self, line: &str) -> Reply {
+        self.counts.requests += 1;
+        let (id, request) = parse(line);
+        let result = request.and_then(|r| self.handle(r));
+        self.reply(id.as_ref(), result)
+    }
+
+    fn reply(&mut self, id: Option<&Value>, result: Result<Body, Failure>) -> Reply {
+        let (ok, body, fatal) = match result {
+            Ok(body) => (true, body, None),
+            Err(f) => {
+                self.counts.errors += 1;
+                let fatal = f.fatal.then(|| f.to_string());
+                let body = Body::Error {
+                    kind: f.kind,
+                    error: f.message,
+                    fatal: f.fatal,
+                };
+                (false, body, fatal)
+            }
+        };
+        let line = serde_json::to_string(&Response { id, ok, body }).unwrap_or_else(|e| {
+            format!(
+                "{{\"ok\":false,\"kind\":\"internal\",\"error\":{}}}",
+                Value::String(format!("response does not serialize: {e}"))
+            )
+        });
+        Reply { line, fatal }
+    }
+
+    fn handle(&mut self, request: Request) -> Result<Body, Failure> {
+        match request {
+            Request::Hello => {
+                let info = self.recorder.engine.hello()?;
+                Ok(Body::Hello {
+                    bridge: format!("cgpi-host {}", env!("CARGO_PKG_VERSION")),
+                    device: self.device.clone(),
+                    info: JsonInfo::from(&info),
+                })
+            }
+            Request::BeginEpisode => {
+                if self.pending {
+                    return Err(Failure::new(
+                        "sequence",
+                        "a decision is waiting for its observe: send observe before begin_episode",
+                    ));
+                }
+                if self.fresh_episode {
+                    // Nothing happened since the last one: not forwarded, so the
+                    // device stays exactly where a replay of the log puts it.
+                    return Ok(Body::Begun { repeated: true });
+                }
+                self.recorder.begin_episode::<N, F>()?;
+                self.fresh_episode = true;
+                self.counts.episodes += 1;
+                Ok(Body::Begun { repeated: false })
+            }
+            Request::Decide(d) => {
+                if self.pending {
+                    return Err(Failure::new(
+                        "sequence",
+                        "the previous decision has not been observed: send observe first (a step is one decide and one observe)",
+                    ));
+                }
+                let logged: Vec<LogCandidate> =
+                    d.candidates.iter().map(LogCandidate::from).collect();
+                let candidates = to_core::<F>(&logged)?;
+                let scores = self.recorder.decide::<N, F>(&candidates)?;
+                self.pending = true;
+                Ok(Body::Scores {
+                    scores: JsonScores::from(&LogScores::from_core(&scores)),
+                })
+            }
+            Request::Observe(o) => {
+                if !self.pending {
+                    return Err(Failure::new(
+                        "sequence",
+                        "observe without a pending decision: send decide first",
+                    ));
+                }
+                let outcome = Outcome {
+                    action: o.action,
+                    grounded: o.grounded,
+                };
+                self.recorder.oracle = o.oracle.map(|o| Oracle {
+                    progress: o.progress,
+                    distance_to_goal: o.distance_to_goal,
+                });
+                let result = self.recorder.observe::<N, F>(&outcome);
+                // A refused observe must not leave its oracle to the next step.
+                self.recorder.oracle = None;
+                let report = result?;
+                self.pending = false;
+                self.fresh_episode = false;
+                let step = self.counts.steps;
+                self.counts.steps += 1;
+                Ok(Body::Report {
+                    step,
+                    report: JsonReport::from(&report),
+                })
+            }
+            Request::Digest => Ok(Body::Digest {
+                digest: digest_hex(self.recorder.engine.digest()?),
+            }),
+            Request::Stats => Ok(Body::Stats {
+                stats: self.recorder.engine.stats()?,
+                session: self.counts,
+            }),
+        }
+    }
+
+    /// Answers every line of `input` on `output` (one line each, flushed)
+    /// until `input` ends; returns the session's counters. Ends early with
+    /// an error after a fatal failure (answered first) or when `output` fails.
+    pub fn serve<R: BufRead, O: Write>(
+        &mut self,
+        mut input: R,
+        mut output: O,
+    ) -> Result<SessionCounts, String> {
+        let mut buf = Vec::new();
+        loop {
+            buf.clear();
+            let n = input
+                .read_until(b'\n', &mut buf)
+                .map_err(|e| format!("reading requests: {e}"))?;
+            if n == 0 {
+                return Ok(self.counts);
+            }
+            let reply = match std::str::from_utf8(&buf) {
+                Ok(line) => self.handle_line(line),
+                Err(_) => {
+                    self.counts.requests += 1;
+                    self.reply(None, Err(Failure::new("parse", "the line is not UTF-8")))
+                }
+            };
+            output
+                .write_all(reply.line.as_bytes())
+                .and_then(|()| output.write_all(b"\n"))
+                .and_then(|()| output.flush())
+                .map_err(|e| format!("writing responses: {e}"))?;
+            if let Some(reason) = reply.fatal {
+                return Err(reason);
+            }
+        }
+    }
+}
+
+/// Serves JSON lines from `input` to `output` on `engine`, recording a step
+/// log into `log` if given: [`Session::new`] then [`Session::serve`].
+pub fn serve<E, L, R, O, const N: usize, const F: usize>(
+    engine: E,
+    log: Option<L>,
+    device: &str,
+    input: R,
+    output: O,
+) -> Result<SessionCounts, String>
+where
+    E: BridgeEngine<N, F>,
+    L: Write,
+    R: BufRead,
+    O: Write,
+{
+    let mut session = Session::<E, L, N, F>::new(engine, log, device)
+        .map_err(|e| format!("cannot start the session: {e}"))?;
+    session.serve(input, output)
+}
+
+fn note(msg: fmt::Arguments<'_>) {
+    // Diagnostics go to stderr; stdout carries only responses.
+    let _ = writeln!(io::stderr(), "cgpi bridge: {msg}");
+}
+
+fn run_on<E: BridgeEngine<N, F>>(
+    engine: E,
+    opts: &BridgeOptions,
+    device: &str,
+) -> Result<(), String> {
+    let log = match &opts.log {
+        None => None,
+        Some(path) => Some(BufWriter::new(File::create(path).map_err(|e| {
+            format!("cannot create the step log {}: {e}", path.display())
+        })?)),
+    };
+    let mut session = Session::<E, BufWriter<File>, N, F>::new(engine, log, device)
+        .map_err(|e| format!("cannot start the session: {e}"))?;
+    let log_note = match &opts.log {
+        Some(p) => format!(", step log {}", p.display()),
+        None => ", no step log".to_string(),
+    };
+    note(format_args!(
+        "serving {device}{log_note}; one JSON request per line on stdin"
+    ));
+    let result = session.serve(io::stdin().lock(), io::stdout().lock());
+    let c = session.counts();
+    if session.pending() {
+        note(format_args!(
+            "the last decision was never observed; it is not in the step log"
+        ));
+    }
+    note(format_args!(
+        "{} requests ({} refused), {} steps in {} episodes",
+        c.requests, c.errors, c.steps, c.episodes
+    ));
+    result.map(|_| ())
+}
+
 /// Runs the bridge until stdin closes.
-pub fn run(_opts: BridgeOptions) -> Result<(), String> {
-    Err("cgpi bridge is not implemented yet".into())
+pub fn run(opts: BridgeOptions) -> Result<(), String> {
+    match (&opts.device, opts.virtual_device) {
+        (Some(path), false) => {
+            let link = connect_device(path, opts.baud, opts.config)?;
+            run_on(link, &opts, path)
+        }
+        (None, true) => run_on(virtual_link(opts.config)?, &opts, "virtual"),
+        (Some(_), true) => Err("give either --device PATH or --virtual, not both".into()),
+        (None, false) => Err(
+            "give --device PATH (the microcontroller's serial port) or --virtual (the device service in process)".into(),
+        ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn error_kinds_are_documented_once() {
+        let mut k = ERROR_KINDS.to_vec();
+        k.sort_unstable();
+        k.dedup();
+        assert_eq!(k.len(), ERROR_KINDS.len());
+    }
+
+    #[test]
+    fn failure_kinds_are_listed() {
+        let cases = [
+            EngineError::Decide(cgpi_core::DecideError::NoCandidates),
+            EngineError::Observe(cgpi_core::ObserveError::MissingGroundedEvidence),
+            EngineError::Link(LinkError::Timeout {
+                seq: 1,
+                attempts: 1,
+            }),
+            EngineError::Link(LinkError::Device(wire::WireError::Handler(
+                wire::HandlerError::Decode,
+            ))),
+            EngineError::Other("x".into()),
+        ];
+        for e in cases {
+            let f = Failure::from(e);
+            assert!(ERROR_KINDS.contains(&f.kind), "{f:?}");
+        }
+        assert!(
+            Failure::from(EngineError::Link(LinkError::Timeout {
+                seq: 1,
+                attempts: 1
+            }))
+            .fatal
+        );
+    }
 }
