@@ -33,7 +33,10 @@ pub fn find_firmware(bin: &str) -> Result<PathBuf, String> {
         return if p.exists() {
             Ok(p)
         } else {
-            Err(format!("CGPI_FW_DIR names {}, which does not exist", p.display()))
+            Err(format!(
+                "CGPI_FW_DIR names {}, which does not exist",
+                p.display()
+            ))
         };
     }
     let candidates = [

@@ -1,0 +1,403 @@
+//! Evaluation suites, the method list of the paper's tables, and the tables.
+//!
+//! Owns: which worlds and episodes a suite holds (generated houses, or
+//! Matterport3D graphs with Room-to-Room episodes), the named methods and
+//! ablations, running them over seeds on identical episode streams, and
+//! rendering mean and 95% intervals. Must not touch: the metric definitions
+//! (`metrics`) or the loop (`run`).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use cgpi_core::{Ablation, Config, Protocol, SignalVariant};
+use serde::Serialize;
+
+use super::agent::{PerceptionParams, SimWorld};
+use super::metrics::{episode as episode_metrics, Aggregate, CandidateGamma, Ci95, Counterfactual};
+use super::run::{run, seen_statistics, Method, MethodSpec, RunOptions, RunRecord};
+use super::world::{
+    generate_episodes, generate_house, load_connectivity_dir, load_r2r, Episode, HouseParams,
+};
+
+/// Worlds and an episode stream.
+#[derive(Clone, Debug)]
+pub struct Suite {
+    pub name: String,
+    pub worlds: Vec<SimWorld>,
+    /// Episodes on seen (source) worlds, for the evidence statistics.
+    pub seen_stream: Vec<(usize, Episode)>,
+    /// The evaluation stream, on unseen worlds.
+    pub stream: Vec<(usize, Episode)>,
+}
+
+fn interleave(per_world: Vec<Vec<(usize, Episode)>>, total: usize) -> Vec<(usize, Episode)> {
+    let mut out = Vec::with_capacity(total);
+    let mut iters: Vec<_> = per_world.into_iter().map(|v| v.into_iter()).collect();
+    while out.len() < total {
+        let mut any = false;
+        for it in iters.iter_mut() {
+            if out.len() == total {
+                break;
+            }
+            if let Some(x) = it.next() {
+                out.push(x);
+                any = true;
+            }
+        }
+        if !any {
+            break;
+        }
+    }
+    out
+}
+
+/// Seen (source) houses for the evidence statistics: world seeds disjoint from any evaluation.
+fn seen_houses(
+    seed: u64,
+    perception: &PerceptionParams,
+    first_index: usize,
+) -> (Vec<SimWorld>, Vec<(usize, Episode)>) {
+    let mut worlds = Vec::new();
+    let mut per = Vec::new();
+    for k in 0..3u64 {
+        let s = seed.wrapping_mul(7919).wrapping_add(0x5EE0 + k);
+        let g = generate_house(s, &HouseParams::default());
+        let eps = generate_episodes(&g, s ^ 0xE9, 40);
+        worlds.push(SimWorld::new(g, s ^ 0xA9, true, perception));
+        per.push(
+            eps.into_iter()
+                .map(|e| (first_index + k as usize, e))
+                .collect(),
+        );
+    }
+    (worlds, interleave(per, 120))
+}
+
+/// The built-in suite: unseen generated houses for the stream, seen ones for statistics.
+pub fn builtin_suite(seed: u64, episodes: usize, perception: &PerceptionParams) -> Suite {
+    let unseen = 6u64;
+    let mut worlds = Vec::new();
+    let mut per = Vec::new();
+    for k in 0..unseen {
+        let s = seed.wrapping_mul(104_729).wrapping_add(k);
+        let g = generate_house(s, &HouseParams::default());
+        let eps = generate_episodes(&g, s ^ 0x17, episodes.div_ceil(unseen as usize) + 1);
+        worlds.push(SimWorld::new(g, s ^ 0xA5, false, perception));
+        per.push(eps.into_iter().map(|e| (k as usize, e)).collect());
+    }
+    let stream = interleave(per, episodes);
+    let (seen, seen_stream) = seen_houses(seed, perception, worlds.len());
+    worlds.extend(seen);
+    Suite {
+        name: format!("generated houses (seed {seed})"),
+        worlds,
+        seen_stream,
+        stream,
+    }
+}
+
+/// Matterport3D graphs from `connectivity` with the Room-to-Room episodes of
+/// `episodes_file` as the (unseen, shifted) stream, in file order, at most
+/// `limit`; seen statistics come from generated houses.
+pub fn mp3d_suite(
+    connectivity: &Path,
+    episodes_file: &Path,
+    seed: u64,
+    limit: usize,
+    perception: &PerceptionParams,
+) -> Result<Suite, String> {
+    let text = std::fs::read_to_string(episodes_file)
+        .map_err(|e| format!("{}: {e}", episodes_file.display()))?;
+    let raw: Vec<serde_json::Value> =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", episodes_file.display()))?;
+    let mut scans: Vec<String> = raw
+        .iter()
+        .filter_map(|v| v.get("scan").and_then(|s| s.as_str()).map(String::from))
+        .collect();
+    scans.sort();
+    scans.dedup();
+    let available: Vec<String> = scans
+        .into_iter()
+        .filter(|s| connectivity.join(format!("{s}_connectivity.json")).exists())
+        .collect();
+    if available.is_empty() {
+        return Err(format!(
+            "no connectivity file in {} for the scans of {}",
+            connectivity.display(),
+            episodes_file.display()
+        ));
+    }
+    let graphs = load_connectivity_dir(connectivity, &available).map_err(|e| e.to_string())?;
+    let episodes = load_r2r(episodes_file, &graphs)
+        .map_err(|e| e.to_string())?
+        .episodes;
+    let index: BTreeMap<&str, usize> = graphs
+        .keys()
+        .enumerate()
+        .map(|(i, k)| (k.as_str(), i))
+        .collect();
+    let mut worlds: Vec<SimWorld> = graphs
+        .values()
+        .enumerate()
+        .map(|(i, g)| {
+            SimWorld::new(
+                g.clone(),
+                seed.wrapping_mul(31).wrapping_add(i as u64),
+                false,
+                perception,
+            )
+        })
+        .collect();
+    let stream: Vec<(usize, Episode)> = episodes
+        .into_iter()
+        .filter_map(|e| index.get(e.scan.as_str()).map(|&i| (i, e)))
+        .take(limit)
+        .collect();
+    let (seen, seen_stream) = seen_houses(seed, perception, worlds.len());
+    worlds.extend(seen);
+    Ok(Suite {
+        name: format!(
+            "Matterport3D {} ({} scans)",
+            episodes_file.display(),
+            index.len()
+        ),
+        worlds,
+        seen_stream,
+        stream,
+    })
+}
+
+/// Every method of the evaluation, by name: the baselines, CGPI, and the
+/// ablations of the paper's Tables 5–8.
+pub fn all_methods(base: Config) -> Vec<MethodSpec> {
+    let cgpi = |name: &str, f: &dyn Fn(&mut Config)| {
+        let mut c = base;
+        f(&mut c);
+        MethodSpec {
+            name: name.into(),
+            method: Method::Cgpi(c),
+        }
+    };
+    vec![
+        MethodSpec {
+            name: "frozen".into(),
+            method: Method::Frozen,
+        },
+        MethodSpec {
+            name: "tent".into(),
+            method: Method::Tent,
+        },
+        cgpi("cgpi-direct", &|c| c.ablation.verification = false),
+        cgpi("cgpi", &|_| {}),
+        cgpi("signal-absolute-hypothesis", &|c| {
+            c.signal = SignalVariant::AbsoluteHypothesis
+        }),
+        cgpi("signal-grounded-evidence", &|c| {
+            c.signal = SignalVariant::GroundedEvidence
+        }),
+        cgpi("signal-relative-hypothesis", &|c| {
+            c.signal = SignalVariant::RelativeHypothesis
+        }),
+        cgpi("no-movement-credit", &|c| {
+            c.ablation.movement_credit = false
+        }),
+        cgpi("no-stop-credit", &|c| c.ablation.stop_credit = false),
+        cgpi("no-credit", &|c| {
+            c.ablation = Ablation {
+                movement_credit: false,
+                stop_credit: false,
+                ..c.ablation
+            }
+        }),
+        cgpi("no-candidate-kl", &|c| c.ablation.candidate_kl = false),
+        cgpi("episode-reset", &|c| c.protocol = Protocol::EpisodeReset),
+    ]
+}
+
+/// The configuration CGPI runs with on a suite: `base` with the evidence
+/// statistics measured on the suite's seen worlds.
+pub fn suite_config(suite: &Suite, base: Config, opts: &RunOptions) -> Config {
+    Config {
+        evidence: seen_statistics(&suite.worlds, &suite.seen_stream, opts),
+        ..base
+    }
+}
+
+/// One method's results on one seed.
+#[derive(Clone, Debug, Serialize)]
+pub struct SeedResult {
+    pub seed: u64,
+    pub nav: Aggregate,
+    pub counterfactual: Counterfactual,
+    pub cpc: Option<f64>,
+    pub wur: Option<f64>,
+    pub pd: Option<f64>,
+    pub rr: Option<f64>,
+}
+
+/// Per-episode success of a run, in stream order.
+pub fn successes(suite: &Suite, rec: &RunRecord) -> Vec<f64> {
+    per_episode(suite, rec)
+        .iter()
+        .map(|m| if m.success { 1.0 } else { 0.0 })
+        .collect()
+}
+
+fn per_episode(suite: &Suite, rec: &RunRecord) -> Vec<super::metrics::EpisodeMetrics> {
+    let _ = suite;
+    rec.episodes
+        .iter()
+        .filter_map(|e| {
+            let d: Vec<f64> = e.distances.iter().map(|&x| f64::from(x)).collect();
+            let l: Vec<f64> = e.edges.iter().map(|&x| f64::from(x)).collect();
+            episode_metrics(&d, &l, f64::from(e.shortest)).ok()
+        })
+        .collect()
+}
+
+/// Scores one run.
+pub fn score(suite: &Suite, seed: u64, rec: &RunRecord) -> SeedResult {
+    let eps = per_episode(suite, rec);
+    let cf: Vec<CandidateGamma> = rec
+        .counterfactual
+        .iter()
+        .map(|c| CandidateGamma {
+            gamma: f64::from(c.gamma),
+            retained: c.retained,
+        })
+        .collect();
+    SeedResult {
+        seed,
+        nav: Aggregate::of(&eps)
+            .unwrap_or_else(|| Aggregate::of(&[]).unwrap_or_else(|| panic!("empty suite"))),
+        counterfactual: Counterfactual::of(&cf),
+        cpc: rec.summary.cpc,
+        wur: rec.summary.wur,
+        pd: rec.summary.policy_drift,
+        rr: rec.summary.retention_rate,
+    }
+}
+
+/// One method over seeds.
+#[derive(Clone, Debug, Serialize)]
+pub struct MethodRow {
+    pub method: String,
+    pub seeds: Vec<SeedResult>,
+    pub ne: Ci95,
+    pub sr: Ci95,
+    pub osr: Ci95,
+    pub tl: Ci95,
+    pub spl: Ci95,
+    pub cpc: Ci95,
+    pub wur: Ci95,
+    pub pd: Ci95,
+    pub rr: Ci95,
+    pub air: Ci95,
+    pub aig: Ci95,
+    pub rp: Ci95,
+}
+
+fn ci(seeds: &[SeedResult], f: impl Fn(&SeedResult) -> Option<f64>) -> Ci95 {
+    Ci95::of(&seeds.iter().filter_map(f).collect::<Vec<_>>())
+}
+
+impl MethodRow {
+    pub fn of(method: String, seeds: Vec<SeedResult>) -> Self {
+        MethodRow {
+            ne: ci(&seeds, |s| Some(s.nav.ne)),
+            sr: ci(&seeds, |s| Some(s.nav.sr)),
+            osr: ci(&seeds, |s| Some(s.nav.osr)),
+            tl: ci(&seeds, |s| Some(s.nav.tl)),
+            spl: ci(&seeds, |s| Some(s.nav.spl)),
+            cpc: ci(&seeds, |s| s.cpc),
+            wur: ci(&seeds, |s| s.wur),
+            pd: ci(&seeds, |s| s.pd),
+            rr: ci(&seeds, |s| s.rr),
+            air: ci(&seeds, |s| s.counterfactual.air),
+            aig: ci(&seeds, |s| s.counterfactual.aig),
+            rp: ci(&seeds, |s| s.counterfactual.rp),
+            method,
+            seeds,
+        }
+    }
+}
+
+/// Runs every method on the suite of every seed (identical streams per seed).
+pub fn evaluate(
+    make_suite: &dyn Fn(u64) -> Result<Suite, String>,
+    methods: &dyn Fn(Config) -> Vec<MethodSpec>,
+    base: Config,
+    seeds: &[u64],
+    perception: PerceptionParams,
+    horizon: u32,
+    progress: &dyn Fn(),
+) -> Result<(String, Vec<MethodRow>), String> {
+    let mut per_method: BTreeMap<usize, (String, Vec<SeedResult>)> = BTreeMap::new();
+    let mut name = String::new();
+    for &seed in seeds {
+        let suite = make_suite(seed)?;
+        name = suite.name.clone();
+        let opts = RunOptions {
+            seed,
+            perception,
+            horizon,
+        };
+        let cfg = suite_config(&suite, base, &opts);
+        for (i, spec) in methods(cfg).iter().enumerate() {
+            let rec = run(&suite.worlds, &suite.stream, spec, &opts);
+            per_method
+                .entry(i)
+                .or_insert_with(|| (spec.name.clone(), Vec::new()))
+                .1
+                .push(score(&suite, seed, &rec));
+            progress();
+        }
+    }
+    Ok((
+        name,
+        per_method
+            .into_values()
+            .map(|(n, s)| MethodRow::of(n, s))
+            .collect(),
+    ))
+}
+
+fn cell(c: &Ci95, scale: f64, digits: usize) -> String {
+    match (c.mean, c.half_width) {
+        (Some(m), Some(h)) => format!("{:.*} ± {:.*}", digits, m * scale, digits, h * scale),
+        (Some(m), None) => format!("{:.*}", digits, m * scale),
+        _ => "n/a".into(),
+    }
+}
+
+/// The navigation table and the diagnostics table, as Markdown.
+pub fn render_tables(rows: &[MethodRow]) -> String {
+    let mut s = String::new();
+    s += "| method | SR % | SPL % | OSR % | NE m | TL m |\n|---|---|---|---|---|---|\n";
+    for r in rows {
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            r.method,
+            cell(&r.sr, 100.0, 1),
+            cell(&r.spl, 100.0, 1),
+            cell(&r.osr, 100.0, 1),
+            cell(&r.ne, 1.0, 2),
+            cell(&r.tl, 1.0, 2)
+        );
+    }
+    s += "\n| method | CPC | WUR % | PD | RR % | AIR % | AIG m | RP % |\n|---|---|---|---|---|---|---|---|\n";
+    for r in rows.iter().filter(|r| r.pd.mean.is_some()) {
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            r.method,
+            cell(&r.cpc, 1.0, 3),
+            cell(&r.wur, 100.0, 1),
+            cell(&r.pd, 1.0, 3),
+            cell(&r.rr, 100.0, 1),
+            cell(&r.air, 100.0, 1),
+            cell(&r.aig, 1.0, 3),
+            cell(&r.rp, 100.0, 1)
+        );
+    }
+    s
+}

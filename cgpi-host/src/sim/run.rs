@@ -1,0 +1,354 @@
+//! Closed-loop runs: a method navigates a stream of episodes.
+//!
+//! Owns: the episode loop, the methods compared (frozen backbone, a Tent-style
+//! baseline, CGPI under any configuration), the counterfactual rollouts of
+//! `method.md` §7, and what a run records. Must not touch: the metrics'
+//! definitions (`metrics`) or the worlds (`world`, `agent`).
+//!
+//! Every run is seeded: the noise of step `t` of episode `i` comes from a
+//! PRNG seeded by `(seed, i, t)`, so every method meets the same noise at the
+//! same point of the stream, and a run reproduces exactly.
+
+use cgpi_core::optim::optimizer_step;
+use cgpi_core::policy::evaluate;
+use cgpi_core::{
+    Adapter, CandidateKind, Config, CreditKind, EvidenceStats, Outcome, Params, UpdateOutcome, K,
+};
+use serde::Serialize;
+
+use super::agent::{grounded, make_step, PerceptionParams, SimRng, SimWorld, F, N};
+use super::tent::Tent;
+use super::world::Episode;
+use crate::steplog::Oracle;
+use crate::summary::Summary;
+
+/// The adapter the simulator runs (the firmware profile).
+pub type SimAdapter = Adapter<N, F, 8, 32>;
+
+/// A method under evaluation.
+#[derive(Clone, Debug, Serialize)]
+pub enum Method {
+    /// The frozen backbone: argmax of `z0`.
+    Frozen,
+    /// Entropy minimisation on the reranker, every step, no verification.
+    Tent,
+    /// CGPI under this configuration (full, direct commit, or an ablation).
+    Cgpi(Config),
+}
+
+/// A named method.
+#[derive(Clone, Debug, Serialize)]
+pub struct MethodSpec {
+    pub name: String,
+    pub method: Method,
+}
+
+/// Options of a run.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct RunOptions {
+    pub seed: u64,
+    pub perception: PerceptionParams,
+    /// Counterfactual horizon `H` (`method.md` §7), 0 to skip the rollouts.
+    pub horizon: u32,
+}
+
+/// One navigated episode.
+#[derive(Clone, Debug, Serialize)]
+pub struct EpisodeTrace {
+    pub world: usize,
+    pub goal: usize,
+    /// Visited nodes, start first.
+    pub nodes: Vec<usize>,
+    /// Geodesic distance to the goal of every visited node.
+    pub distances: Vec<f32>,
+    /// Length of every traversed edge.
+    pub edges: Vec<f32>,
+    /// Shortest-path length from start to goal.
+    pub shortest: f32,
+}
+
+/// A proposed movement candidate and its counterfactual gain.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct CounterfactualSample {
+    pub gamma: f32,
+    pub retained: bool,
+}
+
+/// Everything a run records.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunRecord {
+    pub method: String,
+    pub episodes: Vec<EpisodeTrace>,
+    pub summary: Summary,
+    pub counterfactual: Vec<CounterfactualSample>,
+    /// (signal A, true normalised progress) of every movement step.
+    pub credit_progress: Vec<(f32, f32)>,
+}
+
+fn mix(seed: u64, a: u64, b: u64) -> u64 {
+    let mut r = SimRng::new(
+        seed ^ a.wrapping_mul(0xD6E8_FEB8_6659_FD93) ^ b.wrapping_mul(0xA076_1D64_78BD_642F),
+    );
+    r.next_u64()
+}
+
+/// `mu, sigma` of the four evidence views, measured on seen worlds only:
+/// the pre-action hypotheses of every candidate the frozen backbone meets
+/// and the grounded evidence of its moves.
+pub fn seen_statistics(
+    worlds: &[SimWorld],
+    episodes: &[(usize, Episode)],
+    opts: &RunOptions,
+) -> EvidenceStats {
+    let mut sum = [0.0f64; K];
+    let mut sq = [0.0f64; K];
+    let mut n = 0.0f64;
+    let spec = MethodSpec {
+        name: "frozen".into(),
+        method: Method::Frozen,
+    };
+    let mut add = |e: &[f32; K]| {
+        for k in 0..K {
+            sum[k] += f64::from(e[k]);
+            sq[k] += f64::from(e[k]) * f64::from(e[k]);
+        }
+        n += 1.0;
+    };
+    let seen: Vec<(usize, Episode)> = episodes
+        .iter()
+        .filter(|(w, _)| worlds[*w].seen)
+        .cloned()
+        .collect();
+    run_inner(worlds, &seen, &spec, opts, &mut |ev| add(ev));
+    let mut mu = [0.0f32; K];
+    let mut sigma = [1.0f32; K];
+    if n > 1.0 {
+        for k in 0..K {
+            let m = sum[k] / n;
+            mu[k] = m as f32;
+            sigma[k] = ((sq[k] / n - m * m).max(1e-6)).sqrt() as f32;
+        }
+    }
+    EvidenceStats {
+        mu,
+        sigma,
+        eps: 1e-6,
+    }
+}
+
+/// Runs `method` over `episodes` (world index, episode) in order.
+pub fn run(
+    worlds: &[SimWorld],
+    episodes: &[(usize, Episode)],
+    spec: &MethodSpec,
+    opts: &RunOptions,
+) -> RunRecord {
+    run_inner(worlds, episodes, spec, opts, &mut |_| {})
+}
+
+enum Policy {
+    Frozen,
+    Tent(Box<Tent<N, F, 8>>),
+    Cgpi(Box<SimAdapter>),
+}
+
+fn argmax(p: &[f32]) -> usize {
+    p.iter()
+        .enumerate()
+        .fold(
+            (0, f32::NEG_INFINITY),
+            |b, (i, &x)| if x > b.1 { (i, x) } else { b },
+        )
+        .0
+}
+
+fn run_inner(
+    worlds: &[SimWorld],
+    episodes: &[(usize, Episode)],
+    spec: &MethodSpec,
+    opts: &RunOptions,
+    evidence_sink: &mut dyn FnMut(&[f32; K]),
+) -> RunRecord {
+    let mut policy = match &spec.method {
+        Method::Frozen => Policy::Frozen,
+        Method::Tent => Policy::Tent(Box::new(Tent::new(Config::default()))),
+        Method::Cgpi(c) => Policy::Cgpi(Box::new(
+            SimAdapter::new(*c).unwrap_or_else(|e| panic!("{}: {e}", spec.name)),
+        )),
+    };
+    let mut record = RunRecord {
+        method: spec.name.clone(),
+        episodes: Vec::new(),
+        summary: Summary::default(),
+        counterfactual: Vec::new(),
+        credit_progress: Vec::new(),
+    };
+    for (i, (wi, ep)) in episodes.iter().enumerate() {
+        let world = &worlds[*wi];
+        let g = &world.graph;
+        if let Policy::Cgpi(a) = &mut policy {
+            a.begin_episode();
+        }
+        let mut u = ep.start;
+        let mut trace = EpisodeTrace {
+            world: *wi,
+            goal: ep.goal,
+            nodes: vec![u],
+            distances: vec![g.geodesic(u, ep.goal)],
+            edges: Vec::new(),
+            shortest: g.geodesic(ep.start, ep.goal),
+        };
+        for t in 0..ep.step_cap {
+            let mut rng = SimRng::new(mix(opts.seed, i as u64, u64::from(t)));
+            let (cands, truth) =
+                make_step(world, u, ep.goal, &trace.nodes, &opts.perception, &mut rng);
+            for c in &cands {
+                evidence_sink(&c.evidence);
+            }
+            let (j, before) = match &mut policy {
+                Policy::Frozen => (
+                    argmax(&cands.iter().map(|c| c.base_logit).collect::<Vec<_>>()),
+                    None,
+                ),
+                Policy::Tent(tent) => {
+                    let j = argmax(&tent.probs(&cands));
+                    tent.adapt(&cands);
+                    (j, None)
+                }
+                Policy::Cgpi(a) => {
+                    let before = (**a).clone();
+                    let s = a
+                        .decide(&cands)
+                        .unwrap_or_else(|e| panic!("simulator produced an invalid step: {e}"));
+                    (argmax(&s.probs), Some(before))
+                }
+            };
+            let Some(v) = truth.targets[j] else {
+                // STOP.
+                if let Policy::Cgpi(a) = &mut policy {
+                    let r = a
+                        .observe(&Outcome::stopped(j as u8))
+                        .unwrap_or_else(|e| panic!("{e}"));
+                    record.summary.add(&r, None);
+                }
+                break;
+            };
+            let revisit = trace.nodes.contains(&v);
+            let e = grounded(truth.progress[j], revisit, &opts.perception, &mut rng);
+            evidence_sink(&e);
+            let progress_m = g.geodesic(u, ep.goal) - g.geodesic(v, ep.goal);
+            if let (Policy::Cgpi(a), Some(before)) = (&mut policy, before) {
+                let r = a
+                    .observe(&Outcome::moved(j as u8, e))
+                    .unwrap_or_else(|e| panic!("{e}"));
+                let oracle = Oracle {
+                    progress: progress_m,
+                    distance_to_goal: g.geodesic(v, ep.goal),
+                };
+                record.summary.add(&r, Some(&oracle));
+                if r.credit_kind == CreditKind::Movement {
+                    record.credit_progress.push((r.credit, truth.progress[j]));
+                }
+                if opts.horizon > 0
+                    && r.outcome.proposed()
+                    && !matches!(
+                        r.outcome,
+                        UpdateOutcome::RolledBack(cgpi_core::RollbackReason::NonFinite)
+                    )
+                {
+                    if let Some(plus) = candidate_params(&before, &cands, j, r.clipped_credit) {
+                        let mut visited = trace.nodes.clone();
+                        visited.push(v);
+                        let seed = mix(opts.seed ^ 0xC0FF, i as u64, u64::from(t));
+                        let alpha = before.config().alpha;
+                        let p_t = rollout(
+                            world,
+                            v,
+                            ep.goal,
+                            &visited,
+                            &before.retained().params,
+                            alpha,
+                            opts,
+                            seed,
+                        );
+                        let p_plus = rollout(world, v, ep.goal, &visited, &plus, alpha, opts, seed);
+                        record.counterfactual.push(CounterfactualSample {
+                            gamma: p_plus - p_t,
+                            retained: r.outcome == UpdateOutcome::Retained,
+                        });
+                    }
+                }
+            }
+            trace.edges.push(g.edge_length(u, v));
+            u = v;
+            trace.nodes.push(u);
+            trace.distances.push(g.geodesic(u, ep.goal));
+        }
+        record.episodes.push(trace);
+    }
+    record.summary = record.summary.finish();
+    record
+}
+
+/// The candidate `phi+` the adapter computed for this step (`method.md` §3),
+/// recomputed bit for bit from the public pieces: the same gradient and the
+/// same optimiser step from the same retained state.
+fn candidate_params(
+    before: &SimAdapter,
+    cands: &[cgpi_core::Candidate<F>],
+    action: usize,
+    clipped_credit: f32,
+) -> Option<Params<F, 8>> {
+    let cfg = before.config();
+    let r = before.retained();
+    let ev = evaluate::<N, F, 8>(
+        &r.params,
+        cfg.alpha,
+        cands.iter().map(|c| (c.base_logit, &c.features)),
+    );
+    let grad = cgpi_core::proposal::gradient(
+        &r.params,
+        &ev,
+        cfg,
+        cands.iter().map(|c| &c.features),
+        action,
+        clipped_credit,
+    );
+    let (plus, omega) = optimizer_step(&cfg.optimizer, &r.params, &r.optimizer, &grad);
+    (plus.is_finite() && omega.is_finite()).then_some(plus)
+}
+
+/// Metres of geodesic progress in `H` steps under fixed parameters (adaptation paused).
+#[allow(clippy::too_many_arguments)]
+fn rollout(
+    world: &SimWorld,
+    start: usize,
+    goal: usize,
+    visited: &[usize],
+    params: &Params<F, 8>,
+    alpha: f32,
+    opts: &RunOptions,
+    seed: u64,
+) -> f32 {
+    let g = &world.graph;
+    let mut u = start;
+    let mut visited = visited.to_vec();
+    for h in 0..opts.horizon {
+        let mut rng = SimRng::new(mix(seed, 0x0F, u64::from(h)));
+        let (cands, truth) = make_step(world, u, goal, &visited, &opts.perception, &mut rng);
+        let ev = evaluate::<N, F, 8>(
+            params,
+            alpha,
+            cands.iter().map(|c| (c.base_logit, &c.features)),
+        );
+        let j = argmax(ev.log_pit());
+        match truth.targets[j] {
+            Some(v) if cands[j].kind == CandidateKind::Move => {
+                u = v;
+                visited.push(v);
+            }
+            _ => break,
+        }
+    }
+    g.geodesic(start, goal) - g.geodesic(u, goal)
+}
