@@ -10,14 +10,15 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use cgpi_core::profile::FirmwareAdapter;
-use cgpi_core::{Adapter, Config, RollbackReason, SkipReason};
+use cgpi_core::{Adapter, Config};
 use cgpi_host::config_file::FileConfig;
-use cgpi_host::engine::{Engine, Recorder};
+use cgpi_host::engine::Engine;
 use cgpi_host::json::{unhex, JsonHeader, JsonStep};
 use cgpi_host::link::{Link, LinkOptions, SerialTransport};
 use cgpi_host::replay::replay;
-use cgpi_host::steplog::{LogHeader, LogWriter, Oracle, StepLog, LOG_VERSION};
-use cgpi_host::synthetic::{argmax, make_step, Difficulty, Episode, Rng};
+use cgpi_host::sim::agent::PerceptionParams;
+use cgpi_host::sim::commands;
+use cgpi_host::steplog::{LogHeader, LogWriter, StepLog, LOG_VERSION};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -35,8 +36,20 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Streams synthetic episodes through a frozen policy and through CGPI side by side.
+    /// The main job: frozen backbone and CGPI side by side on built-in worlds; table, step log, plots.
     Demo(DemoArgs),
+    /// Paper-style tables: every method and ablation on identical episode streams, over seeds.
+    Eval(EvalArgs),
+    /// SR gain of CGPI over the frozen backbone against shift strength and evidence noise.
+    Sweep(SweepArgs),
+    /// The grid search that chose CGPI's defaults, on tuning worlds only.
+    Tune {
+        #[arg(long, default_value_t = 120)]
+        episodes: usize,
+        /// Tuning seeds (disjoint from the evaluation seeds 1..=5).
+        #[arg(long, value_delimiter = ',', default_value = "101,102,103")]
+        seeds: Vec<u64>,
+    },
     /// Re-runs a step log's inputs, in process or on a device; checks or summarises.
     Replay(ReplayArgs),
     /// Writes a step log as JSON lines (header, then one object per step).
@@ -80,22 +93,61 @@ enum Command {
 struct DemoArgs {
     /// Number of episodes in the stream.
     #[arg(long, default_value_t = 300)]
-    episodes: u32,
-    /// Seed of the episode stream.
+    episodes: usize,
+    /// Seed of the worlds, episodes and noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Weight of the progress-unrelated appearance feature in the backbone's logits.
-    #[arg(long, default_value_t = Difficulty::default().shift)]
+    /// Output directory for the step log, summary.json and the SVG plots.
+    #[arg(long, default_value = "target/cgpi-demo")]
+    out: PathBuf,
+    /// Strength of the unseen worlds' backbone shift.
+    #[arg(long, default_value_t = PerceptionParams::default().shift)]
     shift: f32,
-    /// Standard deviation of the grounded evidence noise.
-    #[arg(long, default_value_t = Difficulty::default().evidence_noise)]
+    /// Noise of the grounded evidence.
+    #[arg(long, default_value_t = PerceptionParams::default().grounded_noise)]
     noise: f32,
-    /// Record CGPI's run as a step log (with oracle progress for CPC/WUR).
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    /// Matterport3D connectivity directory (with --episodes); default: built-in worlds.
+    #[arg(long, requires = "episodes")]
+    connectivity: Option<PathBuf>,
+    /// Room-to-Room episode file (JSON), with --connectivity.
+    #[arg(long, requires = "connectivity")]
+    episodes: Option<PathBuf>,
+    /// Episodes per seed (built-in worlds) or at most this many R2R episodes.
+    #[arg(long, default_value_t = 200)]
+    count: usize,
+    /// Methods to run (default: all): frozen, tent, cgpi-direct, cgpi, signal-absolute-hypothesis,
+    /// signal-grounded-evidence, signal-relative-hypothesis, no-movement-credit, no-stop-credit,
+    /// no-credit, no-candidate-kl, episode-reset.
+    #[arg(long, value_delimiter = ',')]
+    methods: Vec<String>,
+    /// Seeds (worlds, episode order and noise differ per seed).
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+    seeds: Vec<u64>,
+    /// CGPI configuration (TOML) instead of the defaults.
     #[arg(long)]
-    log: Option<PathBuf>,
-    /// Print every update report.
+    config: Option<PathBuf>,
+    /// Machine-readable output.
     #[arg(long)]
-    verbose: bool,
+    json: bool,
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    #[arg(long, default_value_t = 150)]
+    episodes: usize,
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+    seeds: Vec<u64>,
+    #[arg(long, value_delimiter = ',', default_value = "0,1,2,3,4")]
+    shifts: Vec<f32>,
+    #[arg(long, value_delimiter = ',', default_value = "0.15,0.3,0.6,1.2")]
+    noises: Vec<f32>,
+    /// Write sweep.svg and sweep.json here.
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -183,147 +235,6 @@ fn read_log(path: &Path) -> Result<StepLog> {
         );
     }
     Ok(log)
-}
-
-// ---------------------------------------------------------------- demo
-
-fn mix(seed: u64, a: u64, b: u64) -> u64 {
-    seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
-}
-
-#[derive(Default)]
-struct Tally {
-    episodes: u32,
-    successes: u32,
-}
-
-impl Tally {
-    fn rate(&self) -> f64 {
-        if self.episodes == 0 {
-            0.0
-        } else {
-            100.0 * f64::from(self.successes) / f64::from(self.episodes)
-        }
-    }
-}
-
-fn demo(a: DemoArgs) -> Result<()> {
-    let diff = Difficulty {
-        shift: a.shift,
-        evidence_noise: a.noise,
-    };
-    let adapter = FirmwareAdapter::new(Config::default())?;
-    let out = a
-        .log
-        .as_deref()
-        .map(File::create)
-        .transpose()?
-        .map(BufWriter::new);
-    let mut cgpi = Recorder::new::<8, 8>(
-        adapter,
-        out,
-        concat!("cgpi demo ", env!("CARGO_PKG_VERSION")),
-    )?;
-    let block = (a.episodes / 6).max(1);
-    let (mut frozen_all, mut cgpi_all) = (Tally::default(), Tally::default());
-    let (mut frozen_blk, mut cgpi_blk) = (Tally::default(), Tally::default());
-    println!(
-        "cgpi demo: {} synthetic episodes, seed {}, shift {}, evidence noise {}",
-        a.episodes, a.seed, diff.shift, diff.evidence_noise
-    );
-    println!(
-        "(a toy stream standing in for the navigation simulator; see cgpi-host/src/synthetic.rs)\n"
-    );
-    println!(
-        "{:>10} | {:>9} {:>9} | {:>9} {:>8} {:>8} {:>8} {:>8} {:>8}",
-        "episodes",
-        "frozen SR",
-        "CGPI SR",
-        "proposed",
-        "retained",
-        "warmup",
-        "verif.",
-        "cand.KL",
-        "|V|"
-    );
-    for ep in 0..a.episodes {
-        cgpi.begin_episode::<8, 8>()?;
-        for method in 0..2 {
-            let mut task_rng = Rng::new(mix(a.seed, u64::from(ep), 0));
-            let mut episode = Episode::new(&mut task_rng);
-            let mut t = 0u64;
-            while !episode.done {
-                let mut step_rng = Rng::new(mix(a.seed, u64::from(ep), 1 + t));
-                let step = make_step(&mut step_rng, episode.distance, diff);
-                let j = if method == 0 {
-                    // The frozen backbone: argmax of pi0 is argmax of z0.
-                    let z0: Vec<f32> = step.candidates.iter().map(|c| c.base_logit).collect();
-                    argmax(&z0)
-                } else {
-                    argmax(&cgpi.decide::<8, 8>(&step.candidates)?.probs)
-                };
-                let before = episode.distance;
-                let outcome = episode.execute(&mut step_rng, &step, j, diff);
-                if method == 1 {
-                    cgpi.oracle = Some(Oracle {
-                        progress: before as f32 - episode.distance as f32,
-                        distance_to_goal: episode.distance as f32,
-                    });
-                    let report = cgpi.observe::<8, 8>(&outcome)?;
-                    if a.verbose {
-                        println!("  ep {ep:>4} step {t:>2} action {j} {report:?}");
-                    }
-                }
-                t += 1;
-            }
-            let (all, blk) = if method == 0 {
-                (&mut frozen_all, &mut frozen_blk)
-            } else {
-                (&mut cgpi_all, &mut cgpi_blk)
-            };
-            for tally in [all, blk] {
-                tally.episodes += 1;
-                tally.successes += u32::from(episode.success);
-            }
-        }
-        if (ep + 1) % block == 0 || ep + 1 == a.episodes {
-            let c = cgpi.engine.counters();
-            println!(
-                "{:>10} | {:>8.1}% {:>8.1}% | {:>9} {:>8} {:>8} {:>8} {:>8} {:>8}",
-                format!("{}-{}", ep + 1 - frozen_blk.episodes + 1, ep + 1),
-                frozen_blk.rate(),
-                cgpi_blk.rate(),
-                c.proposals,
-                c.retained,
-                c.rolled_back[RollbackReason::Warmup.index()],
-                c.rolled_back[RollbackReason::Verification.index()],
-                c.rolled_back[RollbackReason::CandidateKl.index()],
-                cgpi.engine.memory().len(),
-            );
-            frozen_blk = Tally::default();
-            cgpi_blk = Tally::default();
-        }
-    }
-    let c = cgpi.engine.counters();
-    println!(
-        "\nsuccess rate over the stream: frozen {:.1}%, CGPI {:.1}%",
-        frozen_all.rate(),
-        cgpi_all.rate()
-    );
-    println!(
-        "CGPI updates: {} observed, {} proposed, {} retained ({:.1}%), skipped: {} weak credit, {} drifted",
-        c.observations,
-        c.proposals,
-        c.retained,
-        if c.proposals == 0 { 0.0 } else { 100.0 * f64::from(c.retained) / f64::from(c.proposals) },
-        c.skipped[SkipReason::WeakCredit.index()],
-        c.skipped[SkipReason::Drifted.index()],
-    );
-    println!("final state digest {:016x}", cgpi.engine.digest());
-    if let Some(p) = &a.log {
-        println!("step log: {}", p.display());
-    }
-    Ok(())
 }
 
 // ---------------------------------------------------------------- replay
@@ -652,6 +563,34 @@ fn inspect(path: PathBuf, json: bool) -> Result<()> {
     Ok(())
 }
 
+// ---------------------------------------------------------------- eval
+
+fn eval(a: EvalArgs) -> Result<()> {
+    let base = match &a.config {
+        Some(p) => FileConfig::read(p)?
+            .apply(Config::default(), 32)
+            .map_err(|e| Failure(2, format!("{}: {e}", p.display())))?,
+        None => Config::default(),
+    };
+    let src = match (a.connectivity, a.episodes) {
+        (Some(connectivity), Some(episodes)) => commands::WorldSource::Mp3d {
+            connectivity,
+            episodes,
+            limit: a.count,
+        },
+        _ => commands::WorldSource::Builtin { episodes: a.count },
+    };
+    commands::eval(
+        &src,
+        &a.methods,
+        &a.seeds,
+        base,
+        a.json,
+        PerceptionParams::default(),
+    )
+    .map_err(|e| Failure(2, e))
+}
+
 // ---------------------------------------------------------------- bridge, info
 
 fn bridge(a: BridgeArgs) -> Result<()> {
@@ -718,7 +657,25 @@ fn info(device: PathBuf, baud: u32, json: bool) -> Result<()> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Demo(a) => demo(a),
+        Command::Demo(a) => commands::demo(
+            a.episodes,
+            a.seed,
+            &a.out,
+            PerceptionParams {
+                shift: a.shift,
+                grounded_noise: a.noise,
+                ..PerceptionParams::default()
+            },
+        )
+        .map_err(|e| Failure(2, e)),
+        Command::Eval(a) => eval(a),
+        Command::Sweep(a) => {
+            commands::sweep(a.episodes, &a.seeds, &a.shifts, &a.noises, a.out.as_deref())
+                .map_err(|e| Failure(2, e))
+        }
+        Command::Tune { episodes, seeds } => {
+            commands::tune(episodes, &seeds).map_err(|e| Failure(2, e))
+        }
         Command::Replay(a) => replay_cmd(a),
         Command::Export { log, output } => export(log, output),
         Command::Import { input, output } => import(input, output),

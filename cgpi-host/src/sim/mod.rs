@@ -3,6 +3,7 @@
 //! closed-loop runs, and the evaluation metrics of `method.md` §7.
 
 pub mod agent;
+pub mod commands;
 pub mod eval;
 pub mod metrics;
 pub mod run;

@@ -119,7 +119,15 @@ pub fn seen_statistics(
         .filter(|(w, _)| worlds[*w].seen)
         .cloned()
         .collect();
-    run_inner(worlds, &seen, &spec, opts, &mut |ev| add(ev));
+    run_inner(
+        worlds,
+        &seen,
+        &spec,
+        opts,
+        &mut |ev| add(ev),
+        None,
+        &mut || {},
+    );
     let mut mu = [0.0f32; K];
     let mut sigma = [1.0f32; K];
     if n > 1.0 {
@@ -143,7 +151,67 @@ pub fn run(
     spec: &MethodSpec,
     opts: &RunOptions,
 ) -> RunRecord {
-    run_inner(worlds, episodes, spec, opts, &mut |_| {})
+    run_inner(worlds, episodes, spec, opts, &mut |_| {}, None, &mut || {})
+}
+
+/// [`run`], writing every step of a CGPI method (with oracle progress) to
+/// a step log, and calling `on_episode` after each episode.
+pub fn run_logged(
+    worlds: &[SimWorld],
+    episodes: &[(usize, Episode)],
+    spec: &MethodSpec,
+    opts: &RunOptions,
+    log: Option<&mut dyn std::io::Write>,
+    on_episode: &mut dyn FnMut(),
+) -> Result<RunRecord, crate::steplog::LogError> {
+    let (Some(out), Method::Cgpi(cfg)) = (log, &spec.method) else {
+        return Ok(run_inner(
+            worlds,
+            episodes,
+            spec,
+            opts,
+            &mut |_| {},
+            None,
+            on_episode,
+        ));
+    };
+    let adapter = SimAdapter::new(*cfg)
+        .map_err(|e| crate::steplog::LogError::Io(std::io::Error::other(e.to_string())))?;
+    let mut state = vec![0u8; adapter.state_len()];
+    let n = adapter
+        .export_state(&mut state)
+        .map(|s| s.len())
+        .unwrap_or(0);
+    state.truncate(n);
+    let header = crate::steplog::LogHeader {
+        version: crate::steplog::LOG_VERSION,
+        dims: SimAdapter::DIMS,
+        config: *cfg,
+        initial_state: state,
+        writer: concat!("cgpi simulator ", env!("CARGO_PKG_VERSION")).to_string(),
+    };
+    let mut writer = crate::steplog::LogWriter::new(out, &header)?;
+    let mut error = None;
+    let mut sink = |step: &crate::steplog::StepRecord| {
+        if error.is_none() {
+            if let Err(e) = writer.step(step) {
+                error = Some(e);
+            }
+        }
+    };
+    let rec = run_inner(
+        worlds,
+        episodes,
+        spec,
+        opts,
+        &mut |_| {},
+        Some(&mut sink),
+        on_episode,
+    );
+    match error {
+        Some(e) => Err(e),
+        None => Ok(rec),
+    }
 }
 
 enum Policy {
@@ -162,12 +230,15 @@ fn argmax(p: &[f32]) -> usize {
         .0
 }
 
+#[allow(clippy::type_complexity)]
 fn run_inner(
     worlds: &[SimWorld],
     episodes: &[(usize, Episode)],
     spec: &MethodSpec,
     opts: &RunOptions,
     evidence_sink: &mut dyn FnMut(&[f32; K]),
+    mut step_sink: Option<&mut dyn FnMut(&crate::steplog::StepRecord)>,
+    on_episode: &mut dyn FnMut(),
 ) -> RunRecord {
     let mut policy = match &spec.method {
         Method::Frozen => Policy::Frozen,
@@ -200,6 +271,7 @@ fn run_inner(
         };
         for t in 0..ep.step_cap {
             let mut rng = SimRng::new(mix(opts.seed, i as u64, u64::from(t)));
+            let mut scores: Option<crate::steplog::LogScores> = None;
             let (cands, truth) =
                 make_step(world, u, ep.goal, &trace.nodes, &opts.perception, &mut rng);
             for c in &cands {
@@ -220,16 +292,33 @@ fn run_inner(
                     let s = a
                         .decide(&cands)
                         .unwrap_or_else(|e| panic!("simulator produced an invalid step: {e}"));
+                    scores = Some(crate::steplog::LogScores::from_core(&s));
                     (argmax(&s.probs), Some(before))
                 }
             };
+            let mut log_step =
+                |outcome: Outcome, report: cgpi_core::UpdateReport, oracle: Option<Oracle>| {
+                    if let Some(sink) = step_sink.as_deref_mut() {
+                        sink(&crate::steplog::StepRecord {
+                            begin_episode: t == 0,
+                            candidates: cands
+                                .iter()
+                                .map(crate::steplog::LogCandidate::from_core)
+                                .collect(),
+                            outcome,
+                            scores: scores.clone(),
+                            report: Some(report),
+                            oracle,
+                        });
+                    }
+                };
             let Some(v) = truth.targets[j] else {
                 // STOP.
                 if let Policy::Cgpi(a) = &mut policy {
-                    let r = a
-                        .observe(&Outcome::stopped(j as u8))
-                        .unwrap_or_else(|e| panic!("{e}"));
+                    let o = Outcome::stopped(j as u8);
+                    let r = a.observe(&o).unwrap_or_else(|e| panic!("{e}"));
                     record.summary.add(&r, None);
+                    log_step(o, r, None);
                 }
                 break;
             };
@@ -238,14 +327,14 @@ fn run_inner(
             evidence_sink(&e);
             let progress_m = g.geodesic(u, ep.goal) - g.geodesic(v, ep.goal);
             if let (Policy::Cgpi(a), Some(before)) = (&mut policy, before) {
-                let r = a
-                    .observe(&Outcome::moved(j as u8, e))
-                    .unwrap_or_else(|e| panic!("{e}"));
+                let o = Outcome::moved(j as u8, e);
+                let r = a.observe(&o).unwrap_or_else(|e| panic!("{e}"));
                 let oracle = Oracle {
                     progress: progress_m,
                     distance_to_goal: g.geodesic(v, ep.goal),
                 };
                 record.summary.add(&r, Some(&oracle));
+                log_step(o, r, Some(oracle));
                 if r.credit_kind == CreditKind::Movement {
                     record.credit_progress.push((r.credit, truth.progress[j]));
                 }
@@ -285,6 +374,7 @@ fn run_inner(
             trace.distances.push(g.geodesic(u, ep.goal));
         }
         record.episodes.push(trace);
+        on_episode();
     }
     record.summary = record.summary.finish();
     record

@@ -1,0 +1,414 @@
+//! The simulator's commands: `cgpi demo`, `cgpi eval`, `cgpi sweep`, `cgpi tune`.
+//!
+//! Owns: what each command runs, prints and writes. Must not touch: the
+//! simulation itself (`run`, `eval`).
+
+use std::fs::File;
+use std::io::{BufWriter, IsTerminal};
+use std::path::{Path, PathBuf};
+
+use cgpi_core::Config;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::json;
+
+use super::agent::PerceptionParams;
+use super::eval::{
+    all_methods, builtin_suite, evaluate, mp3d_suite, render_tables, score, successes,
+    suite_config, MethodRow, Suite,
+};
+use super::metrics::{running_mean, Ci95};
+use super::run::{run, run_logged, Method, MethodSpec, RunOptions};
+use crate::plot::{LineChart, ScatterPlot};
+
+/// Counterfactual horizon `H` (`method.md` §7).
+pub const HORIZON: u32 = 3;
+
+fn bar(len: u64, what: &str) -> ProgressBar {
+    if std::io::stderr().is_terminal() {
+        let b = ProgressBar::new(len);
+        if let Ok(s) =
+            ProgressStyle::with_template(&format!("{{bar:40}} {{pos}}/{{len}} {what} {{elapsed}}"))
+        {
+            b.set_style(s);
+        }
+        b
+    } else {
+        ProgressBar::hidden()
+    }
+}
+
+/// `cgpi demo`: frozen and CGPI side by side on one stream of built-in worlds.
+pub fn demo(
+    episodes: usize,
+    seed: u64,
+    out: &Path,
+    perception: PerceptionParams,
+) -> Result<(), String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let suite = builtin_suite(seed, episodes, &perception);
+    let opts = RunOptions {
+        seed,
+        perception,
+        horizon: HORIZON,
+    };
+    let cfg = suite_config(&suite, Config::default(), &opts);
+    println!(
+        "cgpi demo: {} episodes on {} unseen generated houses, seed {seed}",
+        suite.stream.len(),
+        suite.worlds.iter().filter(|w| !w.seen).count()
+    );
+    let progress = bar(2 * suite.stream.len() as u64, "episodes");
+    let frozen = MethodSpec {
+        name: "frozen".into(),
+        method: Method::Frozen,
+    };
+    let cgpi = MethodSpec {
+        name: "cgpi".into(),
+        method: Method::Cgpi(cfg),
+    };
+    let log_path = out.join("cgpi.steplog");
+    let mut log = BufWriter::new(
+        File::create(&log_path).map_err(|e| format!("{}: {e}", log_path.display()))?,
+    );
+    let tick = &mut || progress.inc(1);
+    let frozen_rec = run_logged(&suite.worlds, &suite.stream, &frozen, &opts, None, tick)
+        .map_err(|e| e.to_string())?;
+    let cgpi_rec = run_logged(
+        &suite.worlds,
+        &suite.stream,
+        &cgpi,
+        &opts,
+        Some(&mut log),
+        tick,
+    )
+    .map_err(|e| e.to_string())?;
+    progress.finish_and_clear();
+    drop(log);
+
+    let rows = vec![
+        MethodRow::of("frozen".into(), vec![score(&suite, seed, &frozen_rec)]),
+        MethodRow::of("cgpi".into(), vec![score(&suite, seed, &cgpi_rec)]),
+    ];
+    println!("\n{}", render_tables(&rows));
+
+    // Plots a person would rather look at than read.
+    let running = |rec| {
+        running_mean(&successes(&suite, rec))
+            .into_iter()
+            .enumerate()
+            .map(|(i, y)| ((i + 1) as f64, y))
+            .collect::<Vec<_>>()
+    };
+    let chart = LineChart::new(
+        "Running success rate over the episode stream",
+        "episode",
+        "success rate (running mean)",
+    )
+    .with_series("frozen backbone", running(&frozen_rec))
+    .with_series("CGPI", running(&cgpi_rec));
+    let chart = LineChart {
+        y_range: Some((0.0, 1.0)),
+        ..chart
+    };
+    let sr_path = out.join("running_success.svg");
+    std::fs::write(&sr_path, chart.to_svg(760, 420)).map_err(|e| e.to_string())?;
+    let points: Vec<(f64, f64, &str)> = cgpi_rec
+        .credit_progress
+        .iter()
+        .map(|&(a, q)| {
+            (
+                f64::from(q),
+                f64::from(a),
+                if a >= 0.0 {
+                    "positive credit"
+                } else {
+                    "negative credit"
+                },
+            )
+        })
+        .collect();
+    let scatter = ScatterPlot::new(
+        "CGPI credit against true progress (movement steps)",
+        "true normalised progress of the move",
+        "credit A",
+    )
+    .with_categorised(&points);
+    let sc_path = out.join("credit_vs_progress.svg");
+    std::fs::write(&sc_path, scatter.to_svg(760, 480)).map_err(|e| e.to_string())?;
+    let summary = json!({
+        "suite": suite.name, "seed": seed, "episodes": suite.stream.len(), "config": cfg,
+        "perception": perception, "rows": rows,
+    });
+    let sum_path = out.join("summary.json");
+    std::fs::write(
+        &sum_path,
+        serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
+    println!(
+        "wrote {}, {}, {}, {}",
+        log_path.display(),
+        sum_path.display(),
+        sr_path.display(),
+        sc_path.display()
+    );
+    println!(
+        "replay it bit for bit: cgpi replay {} --check",
+        log_path.display()
+    );
+    Ok(())
+}
+
+/// Where `cgpi eval` takes its worlds from.
+pub enum WorldSource {
+    Builtin {
+        episodes: usize,
+    },
+    Mp3d {
+        connectivity: PathBuf,
+        episodes: PathBuf,
+        limit: usize,
+    },
+}
+
+fn make_suite(
+    src: &WorldSource,
+    seed: u64,
+    perception: &PerceptionParams,
+) -> Result<Suite, String> {
+    match src {
+        WorldSource::Builtin { episodes } => Ok(builtin_suite(seed, *episodes, perception)),
+        WorldSource::Mp3d {
+            connectivity,
+            episodes,
+            limit,
+        } => mp3d_suite(connectivity, episodes, seed, *limit, perception),
+    }
+}
+
+/// `cgpi eval`: the paper-style tables.
+pub fn eval(
+    src: &WorldSource,
+    methods: &[String],
+    seeds: &[u64],
+    base: Config,
+    json_out: bool,
+    perception: PerceptionParams,
+) -> Result<(), String> {
+    let known: Vec<String> = all_methods(Config::default())
+        .into_iter()
+        .map(|m| m.name)
+        .collect();
+    for m in methods {
+        if !known.contains(m) {
+            return Err(format!("unknown method {m:?}; known: {}", known.join(", ")));
+        }
+    }
+    let pick = |cfg: Config| -> Vec<MethodSpec> {
+        all_methods(cfg)
+            .into_iter()
+            .filter(|m| methods.is_empty() || methods.contains(&m.name))
+            .collect()
+    };
+    let n = (pick(base).len() * seeds.len()) as u64;
+    let progress = bar(n, "runs");
+    let (name, rows) = evaluate(
+        &|s| make_suite(src, s, &perception),
+        &pick,
+        base,
+        seeds,
+        perception,
+        HORIZON,
+        &|| progress.inc(1),
+    )?;
+    progress.finish_and_clear();
+    if json_out {
+        let v = json!({ "suite": name, "seeds": seeds, "perception": perception, "base_config": base, "rows": rows });
+        println!("{v}");
+    } else {
+        println!("{name}; seeds {seeds:?}; mean ± 95% interval over seeds\n");
+        println!("{}", render_tables(&rows));
+    }
+    Ok(())
+}
+
+/// `cgpi sweep`: SR gain of CGPI over the frozen backbone against shift and evidence noise.
+pub fn sweep(
+    episodes: usize,
+    seeds: &[u64],
+    shifts: &[f32],
+    noises: &[f32],
+    out: Option<&Path>,
+) -> Result<(), String> {
+    let progress = bar(
+        (shifts.len() * noises.len() * seeds.len() * 2) as u64,
+        "runs",
+    );
+    let mut table = String::from("| shift \\ grounded noise |");
+    for n in noises {
+        table += &format!(" {n} |");
+    }
+    table += "\n|---|";
+    table += &"---|".repeat(noises.len());
+    table += "\n";
+    let mut series: Vec<(String, Vec<(f64, f64)>)> = noises
+        .iter()
+        .map(|n| (format!("grounded noise {n}"), Vec::new()))
+        .collect();
+    let mut rows_json = Vec::new();
+    for &shift in shifts {
+        table += &format!("| {shift} |");
+        for (ni, &noise) in noises.iter().enumerate() {
+            let perception = PerceptionParams {
+                shift,
+                grounded_noise: noise,
+                hypothesis_noise: (2.0 * noise).max(PerceptionParams::default().hypothesis_noise),
+                ..PerceptionParams::default()
+            };
+            let mut gains = Vec::new();
+            for &seed in seeds {
+                let suite = builtin_suite(seed, episodes, &perception);
+                let opts = RunOptions {
+                    seed,
+                    perception,
+                    horizon: 0,
+                };
+                let cfg = suite_config(&suite, Config::default(), &opts);
+                let f = run(
+                    &suite.worlds,
+                    &suite.stream,
+                    &MethodSpec {
+                        name: "frozen".into(),
+                        method: Method::Frozen,
+                    },
+                    &opts,
+                );
+                progress.inc(1);
+                let c = run(
+                    &suite.worlds,
+                    &suite.stream,
+                    &MethodSpec {
+                        name: "cgpi".into(),
+                        method: Method::Cgpi(cfg),
+                    },
+                    &opts,
+                );
+                progress.inc(1);
+                let sr =
+                    |r| successes(&suite, r).iter().sum::<f64>() / suite.stream.len().max(1) as f64;
+                gains.push(100.0 * (sr(&c) - sr(&f)));
+            }
+            let ci = Ci95::of(&gains);
+            table += &match (ci.mean, ci.half_width) {
+                (Some(m), Some(h)) => format!(" {m:+.1} ± {h:.1} |"),
+                (Some(m), None) => format!(" {m:+.1} |"),
+                _ => " n/a |".to_string(),
+            };
+            if let Some(m) = ci.mean {
+                series[ni].1.push((f64::from(shift), m));
+            }
+            rows_json
+                .push(json!({ "shift": shift, "grounded_noise": noise, "sr_gain_points": ci }));
+        }
+        table += "\n";
+    }
+    progress.finish_and_clear();
+    println!("SR(CGPI) - SR(frozen), percentage points, mean ± 95% interval over seeds {seeds:?}, {episodes} episodes each\n");
+    println!("{table}");
+    if let Some(dir) = out {
+        std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
+        let mut chart = LineChart::new(
+            "Where CGPI helps: SR gain over the frozen backbone",
+            "backbone shift strength",
+            "SR gain (percentage points)",
+        );
+        for (name, pts) in series {
+            chart = chart.with_series(name, pts);
+        }
+        std::fs::write(dir.join("sweep.svg"), chart.to_svg(760, 420)).map_err(|e| e.to_string())?;
+        std::fs::write(
+            dir.join("sweep.json"),
+            serde_json::to_string_pretty(&rows_json).map_err(|e| e.to_string())?,
+        )
+        .map_err(|e| e.to_string())?;
+        println!("wrote {}/sweep.svg and sweep.json", dir.display());
+    }
+    Ok(())
+}
+
+/// `cgpi tune`: a small grid search of CGPI's hyperparameters on tuning
+/// worlds (generated houses with seeds disjoint from every evaluation seed).
+pub fn tune(episodes: usize, seeds: &[u64]) -> Result<(), String> {
+    let perception = PerceptionParams::default();
+    let grid_delta_a = [0.1f32, 0.2, 0.4];
+    let grid_delta_kl = [0.1f32, 0.3, 1.0];
+    let grid_lr = [0.01f32, 0.05];
+    let progress = bar(
+        (grid_delta_a.len() * grid_delta_kl.len() * grid_lr.len() * seeds.len()) as u64,
+        "runs",
+    );
+    let mut best: Option<(f64, Config)> = None;
+    let mut lines = Vec::new();
+    for &da in &grid_delta_a {
+        for &dkl in &grid_delta_kl {
+            for &lr in &grid_lr {
+                let base = Config {
+                    delta_a: da,
+                    delta_kl: dkl,
+                    optimizer: cgpi_core::Optimizer::Adam {
+                        lr,
+                        beta1: 0.9,
+                        beta2: 0.999,
+                        eps: 1e-8,
+                    },
+                    ..Config::default()
+                };
+                let mut spl = Vec::new();
+                for &seed in seeds {
+                    let suite = builtin_suite(seed, episodes, &perception);
+                    let opts = RunOptions {
+                        seed,
+                        perception,
+                        horizon: 0,
+                    };
+                    let cfg = suite_config(&suite, base, &opts);
+                    let rec = run(
+                        &suite.worlds,
+                        &suite.stream,
+                        &MethodSpec {
+                            name: "cgpi".into(),
+                            method: Method::Cgpi(cfg),
+                        },
+                        &opts,
+                    );
+                    spl.push(score(&suite, seed, &rec).nav.spl);
+                    progress.inc(1);
+                }
+                let ci = Ci95::of(&spl);
+                let mean = ci.mean.unwrap_or(0.0);
+                lines.push(format!(
+                    "delta_a {da:<4} delta_kl {dkl:<4} lr {lr:<5} SPL {:.1}% ± {:.1}",
+                    100.0 * mean,
+                    100.0 * ci.half_width.unwrap_or(f64::NAN)
+                ));
+                if best.as_ref().is_none_or(|(b, _)| mean > *b) {
+                    best = Some((mean, base));
+                }
+            }
+        }
+    }
+    progress.finish_and_clear();
+    for l in &lines {
+        println!("{l}");
+    }
+    if let Some((spl, c)) = best {
+        println!(
+            "\nbest: delta_a = {}, delta_kl = {}, optimizer = {:?} (SPL {:.1}%)",
+            c.delta_a,
+            c.delta_kl,
+            c.optimizer,
+            100.0 * spl
+        );
+    }
+    Ok(())
+}
