@@ -1,9 +1,17 @@
 //! # cgpi-host: the desk and robot side of CGPI
 //!
-//! For now this crate holds the `cgpi` command line and the synthetic
-//! episode stream of its `demo` main job ([`synthetic`]). The serial link,
-//! step logs, replay and the bridge for the perception computer come next
-//! (see the README's roadmap).
+//! The `cgpi` command line and the libraries behind it:
+//!
+//! * [`link`]: the host end of the wire protocol (serial port, pty, or the
+//!   device service in process), with retries that reuse the sequence number.
+//! * [`engine`]: where steps run (the core in process, or a device), and the
+//!   [`engine::Recorder`] that writes step logs; [`steplog`] is the format,
+//!   [`json`] its exact JSON form, [`replay`] the bit-for-bit replay,
+//!   [`summary`] the adaptation summary, [`config_file`] the TOML configuration.
+//! * [`bridge`]: JSON lines for the perception computer (`BRIDGE.md`).
+//! * [`sim`]: the closed-loop navigation simulator and the evaluation;
+//!   [`plot`] draws its SVG figures.
+//! * [`qemu`]: running the firmware under QEMU.
 
 pub mod bridge;
 pub mod config_file;
@@ -16,4 +24,3 @@ pub mod replay;
 pub mod sim;
 pub mod steplog;
 pub mod summary;
-pub mod synthetic;

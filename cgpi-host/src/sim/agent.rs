@@ -28,7 +28,7 @@
 //!   They carry the appearance that causes the shift, the backbone's own
 //!   progress estimate, a revisit flag, and pure noise.
 //! * **Normalisation.** `mu, sigma` are measured on seen worlds only
-//!   ([`seen_statistics`]).
+//!   (`run::seen_statistics`).
 //!
 //! The parameters are not tuned to make CGPI win; `cgpi eval` and the sweep
 //! report where it does not.

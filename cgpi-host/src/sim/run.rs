@@ -383,7 +383,7 @@ fn run_inner(
 /// The candidate `phi+` the adapter computed for this step (`method.md` §3),
 /// recomputed bit for bit from the public pieces: the same gradient and the
 /// same optimiser step from the same retained state.
-fn candidate_params(
+pub fn candidate_params(
     before: &SimAdapter,
     cands: &[cgpi_core::Candidate<F>],
     action: usize,
