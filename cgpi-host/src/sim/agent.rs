@@ -45,20 +45,19 @@ pub const N: usize = 8;
 /// The R2R success radius.
 pub const SUCCESS_RADIUS: f32 = 3.0;
 
-/// Integer PRNG (SplitMix64) with a Box–Muller normal; identical on every platform.
+/// The core's integer PRNG (SplitMix64) with a Box–Muller normal;
+/// identical on every platform.
 #[derive(Clone, Debug)]
-pub struct SimRng(u64);
+pub struct SimRng(cgpi_core::rng::SplitMix64);
 
 impl SimRng {
     pub fn new(seed: u64) -> Self {
-        SimRng(seed ^ 0x5DEE_CE66_D1CE_4E5B)
+        SimRng(cgpi_core::rng::SplitMix64::new(
+            seed ^ 0x5DEE_CE66_D1CE_4E5B,
+        ))
     }
     pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
     pub fn unit(&mut self) -> f32 {
         (self.next_u64() >> 40) as f32 / 16_777_216.0

@@ -64,24 +64,19 @@ const NONE: u32 = u32::MAX;
 // PRNG
 // ---------------------------------------------------------------------------
 
-/// SplitMix64: a small, fast, portable 64-bit PRNG (Steele, Lea and Flood,
-/// 2014). Every value depends only on the seed and the number of draws.
+/// The core's SplitMix64 (Steele, Lea and Flood, 2014) with the draws the
+/// world generator needs. Every value depends only on the seed and the
+/// number of draws.
 #[derive(Clone, Debug)]
-pub struct SplitMix64 {
-    state: u64,
-}
+pub struct SplitMix64(cgpi_core::rng::SplitMix64);
 
 impl SplitMix64 {
     pub fn new(seed: u64) -> Self {
-        SplitMix64 { state: seed }
+        SplitMix64(cgpi_core::rng::SplitMix64::new(seed))
     }
 
     pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
 
     /// Uniform in `[0, 1)` with 53 random bits.
