@@ -162,7 +162,7 @@ mod tests {
             Candidate::<1>::movement(z[1], [0.0], [1.0, 3.0, 0.0, 2.0]), // nrm (0, 3, 0, 0)
             Candidate::<1>::stop(z[2], [0.0], [9.0, 9.0, 9.0, 9.0]),     // ignored
         ];
-        let b = movement_reference(&cands, &lp, &stats()).unwrap();
+        let b = movement_reference(&cands, &lp, &stats()).unwrap_or([f32::NAN; 4]);
         let want = [2.0 / 3.0, 1.0, 0.0, 0.0];
         for (x, y) in b.iter().zip(want) {
             assert!((x - y).abs() < 1e-6, "{b:?}");

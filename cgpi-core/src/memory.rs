@@ -170,9 +170,12 @@ mod tests {
         for i in 0..3 {
             assert!(v.push(entry(i as f32)).is_none());
         }
-        let evicted = v.push(entry(3.0)).unwrap();
-        assert_eq!(evicted.clipped_credit, 0.0);
-        let order: [f32; 3] = core::array::from_fn(|i| v.iter().nth(i).unwrap().clipped_credit);
+        let evicted = v.push(entry(3.0));
+        assert_eq!(evicted.map(|e| e.clipped_credit), Some(0.0));
+        let mut order = [0.0f32; 3];
+        for (o, e) in order.iter_mut().zip(v.iter()) {
+            *o = e.clipped_credit;
+        }
         assert_eq!(order, [1.0, 2.0, 3.0]);
         assert_eq!(v.len(), 3);
         assert!(v.is_well_formed());

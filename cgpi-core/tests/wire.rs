@@ -573,3 +573,58 @@ fn state_transfer_round_trips_in_chunks() {
         Adapter::<N, F, H, M>::new(cfg).unwrap().digest()
     );
 }
+
+mod fuzz {
+    //! Arbitrary bytes and damaged frames never hurt the service (the
+    //! stable-toolchain stand-in for a coverage-guided fuzzer).
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+        #[test]
+        fn arbitrary_bytes_get_error_frames_and_change_nothing(bytes in proptest::collection::vec(any::<u8>(), 0..2048)) {
+            let mut svc = Service::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
+            let before = svc.adapter().digest();
+            let mut frames = Vec::new();
+            svc.receive_all(&bytes, |f| frames.push(f.to_vec()));
+            // At most one answer per delimiter, each a well-formed error frame.
+            prop_assert!(frames.len() <= bytes.iter().filter(|&&b| b == 0).count());
+            for f in &frames {
+                let r = decode_response(f);
+                prop_assert!(matches!(r.body, ResponseBody::Error(_)), "{:?}", r);
+            }
+            prop_assert_eq!(svc.adapter().digest(), before);
+            // And it still serves: a delimiter ends any half frame (which may
+            // get its own error answer), then a Hello gets its Info.
+            let mut after = Vec::new();
+            svc.receive_all(&[&[0u8][..], &req(7, RequestBody::Hello { protocol: PROTOCOL_VERSION })].concat(), |f| after.push(f.to_vec()));
+            prop_assert!(!after.is_empty() && after.len() <= 2);
+            let last = decode_response(after.last().unwrap());
+            prop_assert!(matches!(last.body, ResponseBody::Info(_)));
+        }
+
+        #[test]
+        fn damaged_frames_are_refused(seed in any::<u64>(), flips in 1usize..4) {
+            let mut rng = common::Rng::new(seed);
+            let mut svc = Service::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
+            let step = random_step::<N, F>(&mut rng, 0.3);
+            let mut frame = req(1, RequestBody::Decide(step_vec(&step)));
+            let before = svc.adapter().digest();
+            let body_len = frame.len() - 1;
+            for _ in 0..flips {
+                let at = rng.below(body_len);
+                frame[at] ^= 1 << rng.below(8);
+            }
+            // A flipped bit may turn into a delimiter; the frame then splits in two.
+            let mut frames = Vec::new();
+            svc.receive_all(&frame, |f| frames.push(f.to_vec()));
+            for f in &frames {
+                let r = decode_response(f);
+                prop_assert!(matches!(r.body, ResponseBody::Error(_)), "{:?}", r);
+            }
+            prop_assert_eq!(svc.adapter().digest(), before);
+        }
+    }
+}

@@ -71,12 +71,14 @@ mod tests {
 
     fn round_trip(src: &[u8], expect: &[u8]) {
         let mut enc = [0u8; 600];
-        let n = encode(src, &mut enc).unwrap();
+        let n = encode(src, &mut enc);
+        assert!(n.is_some(), "encode failed");
+        let n = n.unwrap_or(0);
         assert_eq!(&enc[..n], expect);
         assert!(n <= max_encoded_len(src.len()));
         let mut dec = enc;
-        let m = decode_in_place(&mut dec[..n]).unwrap();
-        assert_eq!(&dec[..m], src);
+        let m = decode_in_place(&mut dec[..n]);
+        assert_eq!(m.map(|m| &dec[..m]), Some(src));
     }
 
     #[test]
@@ -101,10 +103,10 @@ mod tests {
         let mut src = [7u8; 520];
         src[300] = 0;
         let mut enc = [0u8; 600];
-        let n = encode(&src, &mut enc).unwrap();
-        assert!(!enc[..n].contains(&0));
-        let m = decode_in_place(&mut enc[..n]).unwrap();
-        assert_eq!(&enc[..m], &src[..]);
+        let n = encode(&src, &mut enc).unwrap_or(0);
+        assert!(n > 0 && !enc[..n].contains(&0));
+        let m = decode_in_place(&mut enc[..n]);
+        assert_eq!(m.map(|m| &enc[..m]), Some(&src[..]));
     }
 
     #[test]
