@@ -297,6 +297,14 @@ fn logs_cross_between_the_firmware_and_the_host() {
     link.configure(lively_config()).unwrap();
     let on_device = tmp("device.log");
     record(link, &on_device, 150);
+    // `cgpi info` reads the same device: its Info and Stats.
+    let o = cgpi(&["info", "--device", &qemu.pty, "--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let info: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(info["dims"], serde_json::json!([8, 8, 8, 4, 32]));
+    assert_eq!(info["stats"]["observations"], 150);
+    let o = cgpi(&["info", "--device", &qemu.pty]);
+    assert!(text(&o).contains("CGPI device, protocol 1"), "{}", text(&o));
     drop(qemu);
     let o = cgpi(&["replay", on_device.to_str().unwrap(), "--check"]);
     assert!(o.status.success(), "{}", text(&o));
