@@ -34,13 +34,18 @@ else
     echo "fw-build: or: rustup target add $target" >&2
     exit 1
   fi
-  if [ -z "${CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER:-}" ] && ! /usr/bin/rust-lld -flavor gnu --version >/dev/null 2>&1; then
+  if [ -z "${CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER:-}" ]; then
+    # The linker, in order of preference: the rust-lld of the rustup toolchain
+    # (always there with rustup), Debian's rust-lld (a symlink that works only
+    # with the lld-NN package it points to), Debian's ld.lld.
     lld=""
     if command -v rustc >/dev/null 2>&1 && [ "$(command -v rustc)" != /usr/bin/rustc ]; then
       lld="$(rustc --print sysroot)/lib/rustlib/x86_64-unknown-linux-gnu/bin/rust-lld"
     fi
-    if [ -n "$lld" ] && [ -x "$lld" ]; then
+    if [ -n "$lld" ] && "$lld" -flavor gnu --version >/dev/null 2>&1; then
       export CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER="$lld"
+    elif /usr/bin/rust-lld -flavor gnu --version >/dev/null 2>&1; then
+      export CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER=/usr/bin/rust-lld
     elif command -v ld.lld >/dev/null 2>&1; then
       export CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER="$(command -v ld.lld)"
     else
