@@ -236,8 +236,12 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             outcome: UpdateOutcome::Retained,
             delta: None,
             candidate_drift: None,
-            // §4: insertion depends on the credit only, never on the verdict.
-            inserted: enabled && libm::fabsf(credit) >= cfg.delta_a,
+            // §4: insertion depends on the credit only, never on the verdict;
+            // an interaction whose own log-probability is not finite (base
+            // logits near ±f32::MAX) could only poison J, so it stays out.
+            inserted: enabled
+                && libm::fabsf(credit) >= cfg.delta_a
+                && current.log_pit().get(action).is_some_and(|l| l.is_finite()),
             memory_len: self.memory.len() as u16,
         };
 
@@ -273,7 +277,9 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         } else {
             f32::NAN
         };
-        if retention::needs_delta(cfg, finite, self.memory.len()) {
+        // §6 reports Delta for every proposal; it is computed for every finite
+        // candidate, against the memory as it was before this step.
+        if finite {
             let gain = self.memory.objective(&params, cfg.alpha)
                 - self.memory.objective(&self.retained.params, cfg.alpha);
             report.delta = Some(gain);

@@ -73,12 +73,16 @@
 //! ## Where the spec left a choice
 //!
 //! * `J` of an empty memory is 0, so `Delta = 0` (reachable only with `warmup = 0`).
-//! * A non-finite candidate is rolled back before rule 1, so even
-//!   `DirectCommit` never retains a NaN.
-//! * When several gate conditions fail, the reason reported is the first of
-//!   `Disabled`, `WeakCredit`, `Drifted`.
-//! * `Delta` is computed only when rule 3 needs it; `D(phi+; s_t)` for every
-//!   finite candidate.
+//! * A candidate whose parameters *or optimiser moments* are not all finite
+//!   is rolled back (`NonFinite`) before rule 1, so even `DirectCommit` never
+//!   retains a NaN or an infinite moment (which would freeze Adam for good).
+//! * When several gate conditions fail, the reason reported is the first in
+//!   §3's order: `WeakCredit`, `Drifted`, `Disabled`.
+//! * `Delta` and `D(phi+; s_t)` are reported for every finite candidate
+//!   (§6), whichever rule decides.
+//! * An interaction whose own `log pit(a)` is not finite (finite but extreme
+//!   base logits, near `±f32::MAX`) is not inserted into the memory: its
+//!   term would make `J` infinite and block every later verification.
 //! * A `decide` while another decision is pending replaces it;
 //!   `begin_episode` drops it.
 //! * A candidate with `pit_j = 0` contributes 0 to the drift.

@@ -13,7 +13,9 @@ use crate::config::Config;
 use crate::policy::{evaluate, PolicyEval};
 use crate::reranker::Params;
 
-/// Why no candidate was proposed (`method.md` §6), checked in this order.
+/// Why no candidate was proposed (`method.md` §6). The gate checks them in
+/// the order of §3: `WeakCredit`, `Drifted`, then `Disabled`. (The variant
+/// order is the wire encoding and stays as it is.)
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum SkipReason {
     /// The credit kind of the executed action is switched off (ablation).
@@ -25,7 +27,7 @@ pub enum SkipReason {
 }
 
 impl SkipReason {
-    /// Position in the gate's order: `Disabled`, `WeakCredit`, `Drifted`.
+    /// Position in the counters: `Disabled`, `WeakCredit`, `Drifted`.
     pub fn index(self) -> usize {
         match self {
             SkipReason::Disabled => 0,
@@ -35,19 +37,21 @@ impl SkipReason {
     }
 }
 
-/// The proposal gate `m_prop` of paper Eq. 5, with the ablation switch first.
+/// The proposal gate `m_prop` of paper Eq. 5 with the ablation switch, in
+/// the order `method.md` §3 lists the conditions: `|A| >= delta_A`,
+/// `D(phi_t; s_t) <= delta_KL`, the credit kind enabled.
 ///
 /// The comparisons are written negated so that a NaN credit or drift fails the gate.
 #[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn gate(enabled: bool, credit: f32, drift: f32, config: &Config) -> Result<(), SkipReason> {
-    if !enabled {
-        return Err(SkipReason::Disabled);
-    }
     if !(libm::fabsf(credit) >= config.delta_a) {
         return Err(SkipReason::WeakCredit);
     }
     if !(drift <= config.delta_kl) {
         return Err(SkipReason::Drifted);
+    }
+    if !enabled {
+        return Err(SkipReason::Disabled);
     }
     Ok(())
 }

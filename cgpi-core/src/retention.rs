@@ -48,15 +48,10 @@ pub struct Measurements {
     pub finite: bool,
     /// `|V|` before insertion.
     pub memory_len: usize,
-    /// `Delta = J(phi+) - J(phi_t)`, when it was needed.
+    /// `Delta = J(phi+) - J(phi_t)` (`None` only for a non-finite candidate).
     pub delta: Option<f32>,
     /// `D(phi+; s_t)`.
     pub candidate_drift: f32,
-}
-
-/// Whether the decision needs `Delta` (rules 1 and 2 decide without it).
-pub fn needs_delta(config: &Config, finite: bool, memory_len: usize) -> bool {
-    finite && config.ablation.verification && memory_len >= usize::from(config.warmup)
 }
 
 /// Applies the rules in order. A non-finite candidate is rolled back first,

@@ -31,7 +31,7 @@ fn lively(seed: u64, variant: u8, protocol: Protocol) -> Config {
             2 => SignalVariant::RelativeHypothesis,
             _ => SignalVariant::AbsoluteHypothesis,
         },
-        optimizer: if variant % 2 == 0 {
+        optimizer: if variant.is_multiple_of(2) {
             Optimizer::Adam {
                 lr: 0.05,
                 beta1: 0.9,
@@ -85,7 +85,7 @@ proptest! {
                     prop_assert_eq!(zt.to_bits(), c.base_logit.to_bits());
                 }
                 let r = adapter.observe(&random_outcome(&mut rng, &step, &s.probs)).unwrap();
-                prop_assert!(matches!(r.outcome, UpdateOutcome::Skipped(cgpi_core::SkipReason::Disabled)));
+                prop_assert!(matches!(r.outcome, UpdateOutcome::Skipped(_)));
                 prop_assert!(!r.inserted);
             }
         }
@@ -278,4 +278,45 @@ proptest! {
         prop_assert_eq!(copy.observe(&o), adapter.observe(&o));
         prop_assert_eq!(copy.digest(), adapter.digest());
     }
+}
+
+/// A finite but extreme step (base logits near ±f32::MAX) must not enter the
+/// memory: its own log-probability is -inf, which would make J infinite and
+/// roll back every later candidate until it is evicted.
+#[test]
+fn extreme_logits_do_not_poison_the_memory() {
+    let cfg = Config {
+        delta_a: 0.0,
+        warmup: 1,
+        delta_kl: 10.0,
+        ..Config::default()
+    };
+    let mut a = Adapter::<4, 2, 3, 8>::new(cfg).unwrap();
+    let normal = [
+        Candidate::movement(0.3, [1.0, -0.5], [0.2; 4]),
+        Candidate::movement(-0.2, [-0.7, 0.4], [-0.1; 4]),
+    ];
+    a.decide(&normal).unwrap();
+    a.observe(&Outcome::moved(0, [1.0; 4])).unwrap();
+    let extreme = [
+        Candidate::movement(3e38, [0.5, 0.5], [0.0; 4]),
+        Candidate::movement(-3e38, [0.1, 0.2], [0.0; 4]),
+    ];
+    a.decide(&extreme).unwrap();
+    let r = a.observe(&Outcome::moved(1, [2.0; 4])).unwrap();
+    assert!(!r.inserted, "{r:?}");
+    let len = a.memory().len();
+    // Later verifications still measure a finite gain.
+    let mut finite_deltas = 0;
+    for i in 0..6 {
+        a.decide(&normal).unwrap();
+        let r = a
+            .observe(&Outcome::moved((i % 2) as u8, [1.5 - i as f32; 4]))
+            .unwrap();
+        if r.delta.is_some_and(f32::is_finite) {
+            finite_deltas += 1;
+        }
+    }
+    assert!(a.memory().len() > len);
+    assert_eq!(finite_deltas, 6);
 }

@@ -628,12 +628,12 @@ fn reachable(
     for &a_ok in &t.a_ok {
         let inserted = enabled && a_ok;
         for &d_ok in &t.d_ok {
-            if !enabled {
-                add((UpdateOutcome::Skipped(SkipReason::Disabled), inserted));
-            } else if !a_ok {
+            if !a_ok {
                 add((UpdateOutcome::Skipped(SkipReason::WeakCredit), inserted));
             } else if !d_ok {
                 add((UpdateOutcome::Skipped(SkipReason::Drifted), inserted));
+            } else if !enabled {
+                add((UpdateOutcome::Skipped(SkipReason::Disabled), inserted));
             } else if !finite {
                 add((
                     UpdateOutcome::RolledBack(RollbackReason::NonFinite),
@@ -1034,11 +1034,10 @@ fn run_config(
 
             // ---- reported Delta and D(phi+) (§6 and the documented choices).
             let proposed = report.outcome.proposed();
-            let needs_delta = proposed && finite && c.verification && mem.len() >= c.warmup;
             assert_eq!(
                 report.delta.is_some(),
-                needs_delta,
-                "{ctx}: Delta reported iff rule 3 needs it"
+                proposed && finite,
+                "{ctx}: Delta reported iff proposed (and finite)"
             );
             assert_eq!(
                 report.candidate_drift.is_some(),

@@ -628,3 +628,62 @@ mod fuzz {
         }
     }
 }
+
+#[test]
+fn hello_starts_a_session_and_trailing_bytes_are_refused() {
+    let mut svc = Service::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
+    // A previous session's last request had seq 1 ...
+    assert_eq!(
+        call(&mut svc, &req(1, RequestBody::BeginEpisode)).body,
+        ResponseBody::Ack
+    );
+    // ... a new session's Hello with seq 1 gets Info, not the cached Ack.
+    assert!(matches!(
+        call(
+            &mut svc,
+            &req(
+                1,
+                RequestBody::Hello {
+                    protocol: PROTOCOL_VERSION
+                }
+            )
+        )
+        .body,
+        ResponseBody::Info(_)
+    ));
+    // And the cache was cleared: the next seq 1 is applied, not replayed.
+    let episodes = svc.adapter().counters().episodes;
+    assert_eq!(
+        call(&mut svc, &req(1, RequestBody::BeginEpisode)).body,
+        ResponseBody::Ack
+    );
+    assert_eq!(svc.adapter().counters().episodes, episodes + 1);
+
+    // A CRC-valid payload with junk after the message: Decode, state unchanged.
+    let digest = svc.adapter().digest();
+    let mut payload = [0u8; 64];
+    let n = postcard::to_slice(
+        &Request::<N, F> {
+            seq: 9,
+            body: RequestBody::BeginEpisode,
+        },
+        &mut payload,
+    )
+    .unwrap()
+    .len();
+    let mut raw = payload[..n].to_vec();
+    raw.extend_from_slice(&[0xAA, 0xBB]);
+    let crc = CRC.checksum(&raw).to_le_bytes();
+    raw.extend_from_slice(&crc);
+    let mut enc = [0u8; 80];
+    let m = cgpi_core::wire::cobs::encode(&raw, &mut enc).unwrap();
+    let mut frame = enc[..m].to_vec();
+    frame.push(0);
+    let r = call(&mut svc, &frame);
+    assert_eq!(r.seq, Some(9));
+    assert_eq!(
+        r.body,
+        ResponseBody::Error(WireError::Handler(HandlerError::Decode))
+    );
+    assert_eq!(svc.adapter().digest(), digest);
+}

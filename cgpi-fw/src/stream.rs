@@ -66,7 +66,7 @@ impl Stream {
         self.steps = self.steps.wrapping_add(1);
         let n = 2 + self.below(N - 1);
         let stop = self.below(4) == 0;
-        let extreme = self.steps % 37 == 0;
+        let extreme = self.steps.is_multiple_of(37);
         for (j, c) in out.iter_mut().enumerate().take(n) {
             let mut f = [0.0f32; F];
             for x in f.iter_mut() {

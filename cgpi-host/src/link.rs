@@ -278,7 +278,7 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
                     Ok(Response { seq: Some(s), body }) if s == seq => return Ok(Some(body)),
                     Ok(Response {
                         seq: None,
-                        body: ResponseBody::Error(WireError::Link(_)),
+                        body: ResponseBody::Error(_),
                     }) => {
                         // The device could not read a frame: maybe ours. Retry.
                         self.stray_frames += 1;

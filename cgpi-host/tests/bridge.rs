@@ -232,7 +232,7 @@ fn outcome_json(o: &Outcome, id: u64, oracle: Option<Oracle>) -> Value {
     let mut v = json!({"id": id, "op": "observe", "action": o.action});
     if let Some(g) = o.grounded {
         v["grounded"] = json!(g.map(f64::from));
-    } else if id % 2 == 0 {
+    } else if id.is_multiple_of(2) {
         // After STOP, `grounded` may be omitted or null.
         v["grounded"] = Value::Null;
     }

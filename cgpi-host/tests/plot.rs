@@ -31,7 +31,7 @@ fn check_xml(svg: &str) -> Result<BTreeMap<String, usize>, String> {
         if tag.starts_with('?') || tag.starts_with('!') {
             continue;
         }
-        if tag.matches('"').count() % 2 != 0 {
+        if !tag.matches('"').count().is_multiple_of(2) {
             return Err(format!("unbalanced quotes in <{tag}>"));
         }
         if tag.contains('<') {

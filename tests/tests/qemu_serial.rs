@@ -132,7 +132,7 @@ fn firmware_over_a_pty_matches_the_core_and_survives_bad_input() {
             rng ^= rng >> 7;
             rng ^= rng << 17;
             // A delimiter now and then, so the garbage forms many bad frames.
-            if rng % 40 == 0 {
+            if rng.is_multiple_of(40) {
                 0
             } else {
                 (rng % 256) as u8

@@ -64,9 +64,15 @@ pub fn check_crc(decoded: &[u8]) -> Result<&[u8], LinkError> {
     }
 }
 
-/// Decodes a CRC-checked payload into a message.
+/// Decodes a CRC-checked payload into a message; bytes after the message
+/// are an error (`DeserializeBadEncoding`), not silently ignored.
 pub fn decode<'a, T: Deserialize<'a>>(body: &'a [u8]) -> Result<T, postcard::Error> {
-    postcard::from_bytes(body)
+    let (msg, rest) = postcard::take_from_bytes(body)?;
+    if rest.is_empty() {
+        Ok(msg)
+    } else {
+        Err(postcard::Error::DeserializeBadEncoding)
+    }
 }
 
 /// What the accumulator made of the bytes up to a delimiter.

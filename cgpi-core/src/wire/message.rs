@@ -22,7 +22,8 @@ pub const STATE_CHUNK: usize = 192;
 
 /// A request from the host. `seq` is echoed in the response; a request with
 /// the same `seq` as the previous one is answered from the device's cache
-/// and not applied again.
+/// and not applied again (`Hello` excepted: it is always answered afresh
+/// and clears the cache, since it starts a session).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct Request<const N: usize, const F: usize> {
     pub seq: u32,
@@ -60,12 +61,15 @@ pub enum RequestBody<const N: usize, const F: usize> {
 impl<const N: usize, const F: usize> RequestBody<N, F> {
     /// Number of request variants; a larger tag is `UnknownMessage`.
     pub const VARIANTS: u32 = 9;
+    /// Tag of `Hello`.
+    pub const HELLO_TAG: u32 = 0;
     /// Tag of `Decide`.
     pub const DECIDE_TAG: u32 = 3;
 }
 
 /// A response from the device. `seq` is `None` only for a frame whose
-/// request could not be read (link errors).
+/// request could not be read: link errors, or a payload whose `seq` does not
+/// decode.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct Response<const N: usize> {
     pub seq: Option<u32>,

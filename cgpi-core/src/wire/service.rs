@@ -266,6 +266,17 @@ impl<
                         ResponseBody::Error(WireError::Handler(HandlerError::Decode)),
                     );
                 };
+                // `Hello` starts a session: never answered from the cache (a new
+                // session may reuse the previous one's sequence numbers), and it
+                // clears it.
+                if tag == Some(RequestBody::<N, F>::HELLO_TAG) {
+                    self.cached_seq = None;
+                    let response = match frame::decode::<Request<N, F>>(body) {
+                        Ok(req) => self.dispatch(req.body),
+                        Err(_) => ResponseBody::Error(WireError::Handler(HandlerError::Decode)),
+                    };
+                    return self.reply_uncached(Some(seq), response);
+                }
                 if self.cached_seq == Some(seq) {
                     self.stats.duplicates = self.stats.duplicates.wrapping_add(1);
                     return self.cache.get(..self.cache_len).unwrap_or(&[]);

@@ -3,9 +3,20 @@
 //! it as `/dev/ttyACM0`. No semihosting: logs are dropped and a fatal error
 //! resets the chip.
 //!
+//! Reception is interrupt-driven into a ring buffer: the USART holds a single
+//! byte, and a step takes tens of milliseconds at 16 MHz, so bytes that
+//! arrive meanwhile (a retry, the next request) are kept, not overrun.
+//!
 //! Registers per RM0390 (STM32F446 reference manual).
 
+use core::cell::RefCell;
 use core::ptr::{read_volatile, write_volatile};
+
+use cortex_m::interrupt::Mutex;
+use heapless::Deque;
+
+/// Received bytes not yet read by the main loop (two largest request frames).
+static RX: Mutex<RefCell<Deque<u8, 1024>>> = Mutex::new(RefCell::new(Deque::new()));
 
 const RCC: usize = 0x4002_3800;
 const RCC_AHB1ENR: usize = RCC + 0x30;
@@ -68,11 +79,7 @@ pub fn init() {
 
 /// One received byte, if any.
 pub fn read_byte() -> Option<u8> {
-    if rd(USART_SR) & SR_RXNE != 0 {
-        Some(rd(USART_DR) as u8)
-    } else {
-        None
-    }
+    cortex_m::interrupt::free(|cs| RX.borrow(cs).borrow_mut().pop_front())
 }
 
 /// Sends `bytes`.
@@ -83,23 +90,28 @@ pub fn write(bytes: &[u8]) {
     }
 }
 
-/// Sleeps until a byte arrives: re-arms the RX interrupt, then checks and
-/// sleeps with interrupts masked (a pending interrupt still ends `wfi`).
+/// Sleeps until a byte arrives. The check and the `wfi` run with interrupts
+/// masked, so a byte that lands between them still wakes the core (a pending
+/// interrupt ends `wfi` even when masked).
 pub fn wait_for_event() {
-    cortex_m::interrupt::free(|_| {
-        wr(USART_CR1, CR1_ENABLE);
-        if rd(USART_SR) & SR_RXNE == 0 {
+    cortex_m::interrupt::free(|cs| {
+        if RX.borrow(cs).borrow().is_empty() {
             cortex_m::asm::wfi();
         }
     });
 }
 
-/// Call from the `DefaultHandler`. RXNE is cleared by reading DR in
-/// `read_byte`; while it is set the interrupt stays pending, so mask it
-/// until the main loop has read the byte.
+/// Call from the `DefaultHandler`: moves the received byte into the ring
+/// (reading DR clears RXNE and an overrun). A full ring drops the byte; the
+/// host's CRC and retry recover from that.
 pub fn on_irq(irqn: i16) {
     if irqn == USART2_IRQ as i16 {
-        wr(USART_CR1, CR1_ENABLE & !(1 << 5));
+        while rd(USART_SR) & SR_RXNE != 0 {
+            let byte = rd(USART_DR) as u8;
+            cortex_m::interrupt::free(|cs| {
+                let _ = RX.borrow(cs).borrow_mut().push_back(byte);
+            });
+        }
     }
 }
 

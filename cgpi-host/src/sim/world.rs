@@ -752,8 +752,9 @@ pub fn load_r2r(
     Ok(out)
 }
 
-/// What generated episodes look like. The defaults follow the R2R data:
-/// shortest paths of 4–6 edges (5–7 viewpoints) and 5–20 m.
+/// What generated episodes look like. The defaults are the R2R statistics
+/// the project was asked for: shortest paths of 4–7 edges and 5–20 m. (The
+/// R2R train and val_seen files have 3–6 edges, almost all 4–6.)
 #[derive(Clone, Debug, PartialEq)]
 pub struct EpisodeParams {
     pub min_edges: usize,
@@ -768,7 +769,7 @@ impl Default for EpisodeParams {
     fn default() -> Self {
         EpisodeParams {
             min_edges: 4,
-            max_edges: 6,
+            max_edges: 7,
             min_distance: 5.0,
             max_distance: 20.0,
             step_cap: STEP_CAP,
