@@ -8,6 +8,8 @@
 //! The defaults are the project's reference values: `method.md` fixes the
 //! equations but not the numbers, so they are stated here once and every other
 //! crate (firmware, host, simulator) takes them from [`Config::default`].
+//! `delta_kl`, `delta_a` and the learning rate were chosen by the grid search
+//! `cgpi tune` on tuning worlds only (README, "Defaults").
 
 use core::fmt;
 use postcard::experimental::max_size::MaxSize;
@@ -132,7 +134,7 @@ impl Default for Config {
             kappa: 0.5,
             a_max: 2.0,
             delta_a: 0.2,
-            delta_kl: 0.1,
+            delta_kl: 1.0,
             delta_keep: 0.0,
             lambda_kl: 0.1,
             lambda_reg: 1e-4,
