@@ -23,7 +23,7 @@ case "$what" in
   *) echo "usage: $0 core|fw [cargo args]" >&2; exit 2 ;;
 esac
 
-if command -v rustup >/dev/null 2>&1 && rustup target list --installed 2>/dev/null | grep -qx "$target"; then
+if command -v rustup >/dev/null 2>&1 && rustup target list --installed 2>/dev/null | grep -x "$target" >/dev/null; then
   echo "fw-build: rustup target $target is installed: stable cargo" >&2
   tdir="$dir/target"
   (cd "$dir" && cargo "${args[@]}" --target-dir "$tdir" >&2)
@@ -40,7 +40,7 @@ else
     # with the lld-NN package it points to), Debian's ld.lld.
     lld=""
     if command -v rustc >/dev/null 2>&1 && [ "$(command -v rustc)" != /usr/bin/rustc ]; then
-      lld="$(rustc --print sysroot)/lib/rustlib/x86_64-unknown-linux-gnu/bin/rust-lld"
+      lld="$(rustc --print sysroot)/lib/rustlib/$(rustc -vV | sed -n "s/^host: //p")/bin/rust-lld"
     fi
     if [ -n "$lld" ] && "$lld" -flavor gnu --version >/dev/null 2>&1; then
       export CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER="$lld"

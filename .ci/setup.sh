@@ -14,12 +14,14 @@ set -euo pipefail
 
 need=()
 command -v qemu-system-arm >/dev/null 2>&1 || need+=(qemu-system-arm)
-if ! { command -v rustup >/dev/null 2>&1 && rustup target list --installed 2>/dev/null | grep -qx thumbv7em-none-eabihf; }; then
+if ! { command -v rustup >/dev/null 2>&1 && rustup target list --installed 2>/dev/null | grep -x thumbv7em-none-eabihf >/dev/null; }; then
   { [ -x /usr/bin/rustc ] && [ -x /usr/bin/cargo ] && [ -f /usr/lib/rustlib/src/rust/library/Cargo.lock ]; } ||
     need+=(rustc-web cargo-web rust-web-src)
   command -v ld.lld >/dev/null 2>&1 || need+=(lld)
 fi
 command -v size >/dev/null 2>&1 || need+=(binutils)
+# The bridge's example client (cgpi-host/examples/bridge_client.py) is run by a test.
+command -v python3 >/dev/null 2>&1 || need+=(python3)
 
 if [ ${#need[@]} -eq 0 ]; then
   echo "setup: nothing to install"
