@@ -11,6 +11,7 @@ use cgpi_core::{
 };
 use common::{random_outcome, random_step, retained_bits, Rng};
 use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
 
 const N: usize = 6;
 const F: usize = 4;
@@ -53,7 +54,7 @@ fn softmax_bits(z: &[f32]) -> Vec<u32> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 48, rng_seed: RngSeed::Fixed(0xC6B1), failure_persistence: None, ..ProptestConfig::default() })]
 
     /// phi0 gives r = 0, so the adapted policy is the frozen one, bit for bit (§1).
     #[test]

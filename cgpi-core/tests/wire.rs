@@ -579,9 +579,10 @@ mod fuzz {
     //! stable-toolchain stand-in for a coverage-guided fuzzer).
     use super::*;
     use proptest::prelude::*;
+    use proptest::test_runner::RngSeed;
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+        #![proptest_config(ProptestConfig { cases: 256, rng_seed: RngSeed::Fixed(0xC6B2), failure_persistence: None, ..ProptestConfig::default() })]
 
         #[test]
         fn arbitrary_bytes_get_error_frames_and_change_nothing(bytes in proptest::collection::vec(any::<u8>(), 0..2048)) {
@@ -612,10 +613,15 @@ mod fuzz {
             let step = random_step::<N, F>(&mut rng, 0.3);
             let mut frame = req(1, RequestBody::Decide(step_vec(&step)));
             let before = svc.adapter().digest();
+            // Distinct bytes, so that no flip undoes another.
             let body_len = frame.len() - 1;
-            for _ in 0..flips {
+            let mut hit = Vec::new();
+            while hit.len() < flips {
                 let at = rng.below(body_len);
-                frame[at] ^= 1 << rng.below(8);
+                if !hit.contains(&at) {
+                    hit.push(at);
+                    frame[at] ^= 1 << rng.below(8);
+                }
             }
             // A flipped bit may turn into a delimiter; the frame then splits in two.
             let mut frames = Vec::new();
