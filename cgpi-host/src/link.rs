@@ -290,21 +290,34 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
         }
     }
 
-    /// Sends raw bytes and collects every response frame that arrives within `wait`.
+    /// Sends raw bytes (for tests that inject garbage) and collects the
+    /// response frames: it returns once the line has been quiet for `quiet`
+    /// after the last frame (or after sending, when `at_least` frames came),
+    /// and at the latest after `max`.
     pub fn send_raw(
         &mut self,
         bytes: &[u8],
-        wait: Duration,
+        at_least: usize,
+        quiet: Duration,
+        max: Duration,
     ) -> Result<Vec<Result<Response<N>, String>>, LinkError> {
         self.transport.send(bytes)?;
-        let deadline = Instant::now() + wait;
+        let start = Instant::now();
+        let mut last = start;
         let mut buf = [0u8; 512];
         let mut all = Vec::new();
-        while Instant::now() < deadline {
+        loop {
+            let now = Instant::now();
+            if now - start >= max || (all.len() >= at_least && now - last >= quiet) {
+                return Ok(all);
+            }
             let n = self.transport.recv(&mut buf, Duration::from_millis(20))?;
-            all.extend(self.reader.feed::<N>(&buf[..n]));
+            let frames = self.reader.feed::<N>(&buf[..n]);
+            if !frames.is_empty() {
+                last = Instant::now();
+                all.extend(frames);
+            }
         }
-        Ok(all)
     }
 
     fn ack(&mut self, body: RequestBody<N, F>) -> Result<(), LinkError> {

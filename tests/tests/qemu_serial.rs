@@ -123,7 +123,8 @@ fn firmware_over_a_pty_matches_the_core_and_survives_bad_input() {
     assert_eq!(blob, local.export_state(&mut expect).unwrap());
 
     // ---- malformed input: its error, the device keeps serving, state unchanged ----
-    let wait = Duration::from_millis(400);
+    // Wait for the expected answers, then for a quiet line (robust under load).
+    let (quiet, max) = (Duration::from_millis(300), Duration::from_secs(5));
     // Random garbage (with delimiters in it): only link errors come back.
     let mut rng = 0x1234_5678u64;
     let garbage: Vec<u8> = (0..600)
@@ -140,7 +141,7 @@ fn firmware_over_a_pty_matches_the_core_and_survives_bad_input() {
         })
         .chain([0])
         .collect();
-    let answers = link.send_raw(&garbage, wait).unwrap();
+    let answers = link.send_raw(&garbage, 1, quiet, max).unwrap();
     assert!(!answers.is_empty());
     for a in &answers {
         let r = a.as_ref().expect("a well-formed error frame");
@@ -167,7 +168,7 @@ fn firmware_over_a_pty_matches_the_core_and_survives_bad_input() {
         ("flipped CRC", flipped, Some(LinkError::Crc)),
         ("oversize", oversize, Some(LinkError::Oversize)),
     ] {
-        let answers = link.send_raw(&bytes, wait).unwrap();
+        let answers = link.send_raw(&bytes, 1, quiet, max).unwrap();
         assert_eq!(answers.len(), 1, "{name}: {answers:?}");
         let r = answers[0].as_ref().unwrap();
         match (&r.body, want) {
@@ -208,7 +209,7 @@ fn firmware_over_a_pty_matches_the_core_and_survives_bad_input() {
         seq: 900_002,
         body: RequestBody::Decide(heapless::Vec::from_slice(&many).unwrap()),
     });
-    let answers = link.send_raw(&wide, wait).unwrap();
+    let answers = link.send_raw(&wide, 1, quiet, max).unwrap();
     let r = answers[0].as_ref().unwrap();
     assert_eq!(r.seq, Some(900_002));
     assert_eq!(
