@@ -288,6 +288,26 @@ fn report_replay(
     }
 }
 
+/// Replays `log` on `engine` with a progress bar and the optional trace, then reports.
+fn run_replay<const N: usize, const F: usize, E: Engine<N, F>>(
+    args: &ReplayArgs,
+    log: &StepLog,
+    engine: &mut E,
+    what_if: Option<Config>,
+) -> Result<()> {
+    let mut trace = open_trace(&args.trace)?;
+    let bar = progress(log.steps.len() as u64);
+    let result = replay::<N, F, _>(
+        engine,
+        log,
+        args.check,
+        trace.as_mut().map(|t| t as &mut dyn Write),
+        &bar,
+    )?;
+    bar.finish_and_clear();
+    report_replay(args, result, what_if.as_ref())
+}
+
 fn replay_in_process<const N: usize, const F: usize, const H: usize, const M: usize>(
     args: &ReplayArgs,
     log: &StepLog,
@@ -303,17 +323,7 @@ fn replay_in_process<const N: usize, const F: usize, const H: usize, const M: us
         }
         None => None,
     };
-    let mut trace = open_trace(&args.trace)?;
-    let bar = progress(log.steps.len() as u64);
-    let result = replay::<N, F, _>(
-        &mut adapter,
-        log,
-        args.check,
-        trace.as_mut().map(|t| t as &mut dyn Write),
-        &bar,
-    )?;
-    bar.finish_and_clear();
-    report_replay(args, result, what_if.as_ref())
+    run_replay::<N, F, _>(args, log, &mut adapter, what_if)
 }
 
 fn replay_on_device(args: &ReplayArgs, log: &StepLog) -> Result<()> {
@@ -363,17 +373,7 @@ fn replay_on_device(args: &ReplayArgs, log: &StepLog) -> Result<()> {
             None
         }
     };
-    let mut trace = open_trace(&args.trace)?;
-    let bar = progress(log.steps.len() as u64);
-    let result = replay::<8, 8, _>(
-        &mut link,
-        log,
-        args.check,
-        trace.as_mut().map(|t| t as &mut dyn Write),
-        &bar,
-    )?;
-    bar.finish_and_clear();
-    report_replay(args, result, what_if.as_ref())
+    run_replay::<8, 8, _>(args, log, &mut link, what_if)
 }
 
 /// Calls `$body` with the adapter type of a supported profile.

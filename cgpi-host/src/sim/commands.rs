@@ -37,6 +37,25 @@ fn bar(len: u64, what: &str) -> ProgressBar {
     }
 }
 
+/// A built-in suite, its run options and CGPI's configuration on it (`base`
+/// with the suite's seen evidence statistics).
+fn builtin_setup(
+    seed: u64,
+    episodes: usize,
+    perception: PerceptionParams,
+    base: Config,
+    horizon: u32,
+) -> (Suite, RunOptions, Config) {
+    let suite = builtin_suite(seed, episodes, &perception);
+    let opts = RunOptions {
+        seed,
+        perception,
+        horizon,
+    };
+    let cfg = suite_config(&suite, base, &opts);
+    (suite, opts, cfg)
+}
+
 /// `cgpi demo`: frozen and CGPI side by side on one stream of built-in worlds.
 pub fn demo(
     episodes: usize,
@@ -45,13 +64,7 @@ pub fn demo(
     perception: PerceptionParams,
 ) -> Result<(), String> {
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let suite = builtin_suite(seed, episodes, &perception);
-    let opts = RunOptions {
-        seed,
-        perception,
-        horizon: HORIZON,
-    };
-    let cfg = suite_config(&suite, Config::default(), &opts);
+    let (suite, opts, cfg) = builtin_setup(seed, episodes, perception, Config::default(), HORIZON);
     println!(
         "cgpi demo: {} episodes on {} unseen generated houses, seed {seed}",
         suite.stream.len(),
@@ -267,13 +280,8 @@ pub fn sweep(
             };
             let mut gains = Vec::new();
             for &seed in seeds {
-                let suite = builtin_suite(seed, episodes, &perception);
-                let opts = RunOptions {
-                    seed,
-                    perception,
-                    horizon: 0,
-                };
-                let cfg = suite_config(&suite, Config::default(), &opts);
+                let (suite, opts, cfg) =
+                    builtin_setup(seed, episodes, perception, Config::default(), 0);
                 let f = run(
                     &suite.worlds,
                     &suite.stream,
@@ -365,13 +373,7 @@ pub fn tune(episodes: usize, seeds: &[u64]) -> Result<(), String> {
                 };
                 let mut spl = Vec::new();
                 for &seed in seeds {
-                    let suite = builtin_suite(seed, episodes, &perception);
-                    let opts = RunOptions {
-                        seed,
-                        perception,
-                        horizon: 0,
-                    };
-                    let cfg = suite_config(&suite, base, &opts);
+                    let (suite, opts, cfg) = builtin_setup(seed, episodes, perception, base, 0);
                     let rec = run(
                         &suite.worlds,
                         &suite.stream,
