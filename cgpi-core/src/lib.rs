@@ -100,6 +100,13 @@
     )
 )]
 
+/// Version of the numerics: the exact arithmetic (operation order and the
+/// transcendental functions) that turns inputs into outputs. Outputs are
+/// bit-identical between two builds only when this number is equal; the state
+/// blob, the step log and the device's `Info` carry it, and a blob or log of
+/// another version is refused with a message that names both versions.
+pub const NUMERICS_VERSION: u16 = 1;
+
 pub mod adapter;
 pub mod config;
 pub mod credit;
