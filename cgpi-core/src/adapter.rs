@@ -178,19 +178,25 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             .ok_or(ObserveError::NoPendingDecision)?;
         let (kind, grounded) = validate_outcome(candidates, outcome)?;
         // All checks passed: from here on nothing can fail.
+        let mut terms = [0.0f32; M];
         let (report, verdict) = self.assess(
             candidates,
             usize::from(outcome.action),
             kind,
             grounded.as_ref(),
+            &mut terms,
         );
         if let Some(candidate) = verdict {
             self.retained = candidate;
+            // The candidate's terms over the memory were just computed for Delta.
+            self.memory.set_terms(&terms);
         }
         if report.inserted {
             if let Some(step) = self.pending.as_deref() {
                 let entry = MemoryEntry::new(step, outcome.action, report.clipped_credit);
-                let _evicted = self.memory.push(entry);
+                let term =
+                    entry.clipped_credit * entry.log_prob(&self.retained.params, self.config.alpha);
+                let _evicted = self.memory.push(entry, term);
             }
         }
         self.pending = None;
@@ -203,13 +209,15 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
     }
 
     /// Everything `observe` computes, without writing: the report (memory
-    /// length still before insertion) and the candidate to retain, if any.
+    /// length still before insertion) and the candidate to retain, if any,
+    /// whose per-entry terms of `J` are left in `terms` (storage order).
     fn assess(
         &self,
         candidates: &[Candidate<F>],
         action: usize,
         kind: CandidateKind,
         grounded: Option<&crate::step::Evidence>,
+        terms: &mut [f32; M],
     ) -> (UpdateReport, Option<RetainedState<F, H>>) {
         let cfg = &self.config;
         let current = self.evaluate_at(&self.retained.params, candidates);
@@ -279,9 +287,10 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         };
         // §6 reports Delta for every proposal; it is computed for every finite
         // candidate, against the memory as it was before this step.
+        // J(phi_t) comes from the cached per-entry terms (same sum, same bits).
         if finite {
-            let gain = self.memory.objective(&params, cfg.alpha)
-                - self.memory.objective(&self.retained.params, cfg.alpha);
+            let gain = self.memory.objective_terms(&params, cfg.alpha, terms)
+                - self.memory.retained_objective();
             report.delta = Some(gain);
         }
         let measured = Measurements {

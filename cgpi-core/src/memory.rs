@@ -3,7 +3,11 @@
 //!
 //! Owns: a ring buffer of at most `M` credit-supported interactions, each
 //! holding the step's `(z0_j, f_j)`, the executed index and `Ahat`; and
-//! `J(phi) = (1/|V|) sum_i Ahat_i log pit_phi(a_i | s_i)`.
+//! `J(phi) = (1/|V|) sum_i Ahat_i log pit_phi(a_i | s_i)`; and, per entry, the
+//! cached term `Ahat_i log pit_{phi_t}(a_i | s_i)` under the retained
+//! parameters, so `J(phi_t)` is a sum instead of a pass over the memory.
+//! The terms are derived state (not serialised): the adapter keeps them in
+//! step with `phi_t` (insertion, retention, import).
 //! Must not touch: the reranker; it only evaluates parameters it is given.
 //! Insertion policy (after the retention decision, only eligible
 //! interactions) belongs to the adapter.
@@ -61,11 +65,25 @@ impl<const N: usize, const F: usize> MemoryEntry<N, F> {
 }
 
 /// Bounded ring buffer of capacity `M`; when full, the oldest entry is overwritten.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct VerificationMemory<const N: usize, const F: usize, const M: usize> {
     entries: Vec<MemoryEntry<N, F>, M>,
     /// Index of the oldest entry once the buffer is full (0 before).
     oldest: u16,
+    /// `Ahat_i log pit_{phi_t}(a_i | s_i)` per entry, in storage order
+    /// (`terms[i]` belongs to `entries[i]`). Not part of the state blob.
+    #[serde(skip, default = "no_terms")]
+    terms: [f32; M],
+}
+
+fn no_terms<const M: usize>() -> [f32; M] {
+    [0.0; M]
+}
+
+// The derive would count the skipped cache; the blob holds entries and ring index only.
+impl<const N: usize, const F: usize, const M: usize> MaxSize for VerificationMemory<N, F, M> {
+    const POSTCARD_MAX_SIZE: usize =
+        <Vec<MemoryEntry<N, F>, M> as MaxSize>::POSTCARD_MAX_SIZE + u16::POSTCARD_MAX_SIZE;
 }
 
 impl<const N: usize, const F: usize, const M: usize> Default for VerificationMemory<N, F, M> {
@@ -82,6 +100,7 @@ impl<const N: usize, const F: usize, const M: usize> VerificationMemory<N, F, M>
         VerificationMemory {
             entries: Vec::new(),
             oldest: 0,
+            terms: [0.0; M],
         }
     }
 
@@ -104,8 +123,21 @@ impl<const N: usize, const F: usize, const M: usize> VerificationMemory<N, F, M>
         self.oldest = 0;
     }
 
-    /// Appends `entry`; when full, overwrites the oldest and returns it.
-    pub fn push(&mut self, entry: MemoryEntry<N, F>) -> Option<MemoryEntry<N, F>> {
+    /// Appends `entry` with its term `Ahat log pit_{phi_t}(a | s)` under the
+    /// retained parameters; when full, overwrites the oldest and returns it.
+    pub(crate) fn push(
+        &mut self,
+        entry: MemoryEntry<N, F>,
+        term: f32,
+    ) -> Option<MemoryEntry<N, F>> {
+        let slot = if self.entries.len() < M {
+            self.entries.len()
+        } else {
+            usize::from(self.oldest)
+        };
+        if let Some(t) = self.terms.get_mut(slot) {
+            *t = term;
+        }
         match self.entries.push(entry) {
             Ok(()) => None,
             Err(entry) => {
@@ -115,6 +147,13 @@ impl<const N: usize, const F: usize, const M: usize> VerificationMemory<N, F, M>
                 Some(evicted)
             }
         }
+    }
+
+    /// Storage indices from the oldest entry to the newest.
+    fn order(&self) -> impl Iterator<Item = usize> {
+        let len = self.entries.len();
+        let split = usize::from(self.oldest).min(len);
+        (split..len).chain(0..split)
     }
 
     /// Entries from the oldest to the newest.
@@ -127,13 +166,51 @@ impl<const N: usize, const F: usize, const M: usize> VerificationMemory<N, F, M>
     /// `J(phi) = (1/|V|) sum_i Ahat_i log pit_phi(a_i | s_i)`, summed oldest
     /// first; `J = 0` for an empty memory (so `Delta = 0`).
     pub fn objective<const H: usize>(&self, params: &Params<F, H>, alpha: f32) -> f32 {
+        let mut terms = [0.0f32; M];
+        self.objective_terms(params, alpha, &mut terms)
+    }
+
+    /// [`VerificationMemory::objective`], also writing each entry's term
+    /// `Ahat_i log pit_phi(a_i | s_i)` into `terms` in storage order.
+    pub fn objective_terms<const H: usize>(
+        &self,
+        params: &Params<F, H>,
+        alpha: f32,
+        terms: &mut [f32; M],
+    ) -> f32 {
+        for (t, e) in terms.iter_mut().zip(&self.entries) {
+            *t = e.clipped_credit * e.log_prob(params, alpha);
+        }
+        self.sum_terms(terms)
+    }
+
+    /// `J(phi_t)` from the cached terms: the same sum, oldest first, so the
+    /// same bits as [`VerificationMemory::objective`] at `phi_t`.
+    pub fn retained_objective(&self) -> f32 {
+        self.sum_terms(&self.terms)
+    }
+
+    fn sum_terms(&self, terms: &[f32; M]) -> f32 {
         if self.entries.is_empty() {
             return 0.0;
         }
-        let sum = self.iter().fold(0.0f32, |s, e| {
-            s + e.clipped_credit * e.log_prob(params, alpha)
-        });
+        let sum = self
+            .order()
+            .fold(0.0f32, |s, i| s + terms.get(i).copied().unwrap_or(f32::NAN));
         sum / self.entries.len() as f32
+    }
+
+    /// Replaces the cached terms (after retention: the candidate's terms,
+    /// just computed by [`VerificationMemory::objective_terms`]).
+    pub(crate) fn set_terms(&mut self, terms: &[f32; M]) {
+        self.terms = *terms;
+    }
+
+    /// Recomputes the cached terms under `params` (after an import).
+    pub(crate) fn refresh_terms<const H: usize>(&mut self, params: &Params<F, H>, alpha: f32) {
+        let mut terms = [0.0f32; M];
+        self.objective_terms(params, alpha, &mut terms);
+        self.terms = terms;
     }
 
     /// Structural invariants, for state import: ring index in range, each
@@ -168,9 +245,9 @@ mod tests {
     fn ring_drops_the_oldest() {
         let mut v = VerificationMemory::<2, 1, 3>::new();
         for i in 0..3 {
-            assert!(v.push(entry(i as f32)).is_none());
+            assert!(v.push(entry(i as f32), 0.0).is_none());
         }
-        let evicted = v.push(entry(3.0));
+        let evicted = v.push(entry(3.0), 0.0);
         assert_eq!(evicted.map(|e| e.clipped_credit), Some(0.0));
         let mut order = [0.0f32; 3];
         for (o, e) in order.iter_mut().zip(v.iter()) {
@@ -191,10 +268,16 @@ mod tests {
         let mut v = VerificationMemory::<2, 1, 4>::new();
         let p = Params::<1, 1>::zeros();
         assert_eq!(v.objective(&p, 1.0), 0.0);
-        v.push(MemoryEntry::new(&c, 0, 1.0));
-        v.push(MemoryEntry::new(&c, 1, -0.5));
+        v.push(MemoryEntry::new(&c, 0, 1.0), 0.0);
+        v.push(MemoryEntry::new(&c, 1, -0.5), 0.0);
         // J = (1 * ln(1/4) - 0.5 * ln(3/4)) / 2
         let want = (libm::logf(0.25) - 0.5 * libm::logf(0.75)) / 2.0;
         assert!((v.objective(&p, 1.0) - want).abs() < 1e-6);
+        // The cached terms give the same bits once refreshed.
+        v.refresh_terms(&p, 1.0);
+        assert_eq!(
+            v.retained_objective().to_bits(),
+            v.objective(&p, 1.0).to_bits()
+        );
     }
 }

@@ -208,6 +208,11 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         if let Some(p) = adapter.pending.as_deref() {
             validate_step::<N, F>(p).map_err(|_| StateError::Corrupt(StatePart::Pending))?;
         }
+        let mut adapter = adapter;
+        let alpha = adapter.config.alpha;
+        adapter
+            .memory
+            .refresh_terms(&adapter.retained.params, alpha);
         Ok(adapter)
     }
 
