@@ -148,7 +148,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         for (&z, &lp) in ev.logits().iter().zip(ev.log_pit()) {
             // Cannot fail: at most N candidates were validated.
             let _ = scores.logits.push(canonical(z));
-            let _ = scores.probs.push(canonical(libm::expf(lp)));
+            let _ = scores.probs.push(canonical(crate::math::exp(lp)));
         }
         Ok(scores)
     }

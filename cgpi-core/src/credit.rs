@@ -48,12 +48,12 @@ pub fn movement_reference<const F: usize>(
             .zip(log_pi0)
             .filter(|(c, _)| c.kind == CandidateKind::Move)
     };
-    let mass = moves().fold(0.0f32, |s, (_, &lp)| s + libm::expf(lp));
+    let mass = moves().fold(0.0f32, |s, (_, &lp)| s + crate::math::exp(lp));
     // No movement candidate: no reference.
     moves().next()?;
     let mut b = [0.0f32; K];
     for (c, &lp) in moves() {
-        let w = libm::expf(lp) / mass;
+        let w = crate::math::exp(lp) / mass;
         let h = normalise(&c.evidence, stats);
         for (bk, hk) in b.iter_mut().zip(h) {
             *bk += w * hk;

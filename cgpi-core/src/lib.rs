@@ -63,7 +63,8 @@
 //! No code path panics; CI checks the crate builds for `thumbv7em-none-eabihf`.
 //!
 //! **Bit-identical everywhere.** All arithmetic is `f32` in a fixed order,
-//! every transcendental comes from `libm`, and Rust never fuses or reorders
+//! every transcendental is the crate's own [`math`] (IEEE `+ - * /` and bit
+//! manipulation only, no `libm` in the hot path), and Rust never fuses or reorders
 //! float operations, so the same inputs give the same bits on x86-64 and on
 //! a Cortex-M4F. The initial reranker comes from an integer PRNG
 //! ([`rng::SplitMix64`]). The one thing hardware does differently is the
@@ -105,11 +106,16 @@
 /// bit-identical between two builds only when this number is equal; the state
 /// blob, the step log and the device's `Info` carry it, and a blob or log of
 /// another version is refused with a message that names both versions.
-pub const NUMERICS_VERSION: u16 = 1;
+///
+/// * 1: `libm`'s `tanhf`, `expf`, `logf`; nalgebra's matrix-vector product and dot.
+/// * 2: the crate's own [`math`] transcendentals; the forward pass of
+///   [`reranker::Params::forward`] with every sum in index order.
+pub const NUMERICS_VERSION: u16 = 2;
 
 pub mod adapter;
 pub mod config;
 pub mod credit;
+pub mod math;
 pub mod memory;
 pub mod optim;
 pub mod policy;

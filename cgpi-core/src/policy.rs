@@ -7,6 +7,7 @@
 
 use nalgebra::SVector;
 
+use crate::math;
 use crate::reranker::{Forward, Params};
 
 /// Max-subtracted log-softmax of `z` into `out` (same length; extra entries untouched).
@@ -14,8 +15,8 @@ pub fn log_softmax(z: &[f32], out: &mut [f32]) {
     let max = z
         .iter()
         .fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m });
-    let sum = z.iter().fold(0.0f32, |s, &x| s + libm::expf(x - max));
-    let lse = max + libm::logf(sum);
+    let sum = z.iter().fold(0.0f32, |s, &x| s + math::exp(x - max));
+    let lse = max + math::log(sum);
     for (o, &x) in out.iter_mut().zip(z) {
         *o = x - lse;
     }
@@ -25,7 +26,7 @@ pub fn log_softmax(z: &[f32], out: &mut [f32]) {
 /// A candidate with `pit_j = 0` contributes 0 (the limit of `p log p`).
 pub fn drift(log_pit: &[f32], log_pi0: &[f32]) -> f32 {
     log_pit.iter().zip(log_pi0).fold(0.0f32, |d, (&lt, &l0)| {
-        let p = libm::expf(lt);
+        let p = math::exp(lt);
         if p > 0.0 {
             d + p * (lt - l0)
         } else {
@@ -91,7 +92,7 @@ pub fn evaluate<'a, const N: usize, const F: usize, const H: usize>(
         .zip(ev.forward.iter_mut())
     {
         *fw = params.forward(f);
-        *t = libm::tanhf(fw.r);
+        *t = math::tanh(fw.r);
         *b = z0;
         // Paper Eq. 1.
         *zt = z0 + alpha * *t;
@@ -114,7 +115,7 @@ pub fn log_prob<'a, const N: usize, const F: usize, const H: usize>(
     let mut logits = [0.0f32; N];
     let mut n = 0;
     for ((z0, f), zt) in candidates.zip(logits.iter_mut()) {
-        *zt = z0 + alpha * libm::tanhf(params.forward(f).r);
+        *zt = z0 + alpha * math::tanh(params.forward(f).r);
         n += 1;
     }
     let mut log_pit = [0.0f32; N];

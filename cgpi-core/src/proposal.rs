@@ -94,7 +94,7 @@ pub fn gradient<'a, const N: usize, const F: usize, const H: usize>(
         .zip(ev.log_pi0())
         .zip(ev.tanh_r.iter().zip(ev.forward.iter()));
     for (j, (f, ((&lpt, &lp0), (&t, fwd)))) in features.zip(per_candidate).enumerate() {
-        let p = libm::expf(lpt);
+        let p = crate::math::exp(lpt);
         let indicator = if j == action { 1.0 } else { 0.0 };
         let dz = -clipped_credit * (indicator - p) + config.lambda_kl * p * (lpt - lp0 - ev.drift);
         let dr = dz * config.alpha * (1.0 - t * t);

@@ -62,11 +62,47 @@ impl<const F: usize, const H: usize> Params<F, H> {
         p
     }
 
-    /// Forward pass for one feature vector.
+    /// Forward pass for one feature vector, in a fixed order of operations
+    /// (part of [`crate::NUMERICS_VERSION`]):
+    ///
+    /// ```text
+    /// u_i = (((W1[i,0] f_0 + W1[i,1] f_1) + ...) + W1[i,F-1] f_{F-1}) + b1_i
+    /// r   = (((w2_0 h_0 + w2_1 h_1) + ...) + w2_{H-1} h_{H-1}) + b2,   h_i = tanh(u_i)
+    /// ```
+    ///
+    /// Each sum runs in index order; the hidden units are the inner loop
+    /// (`W1` is column-major), so a compiler can vectorise across units
+    /// without changing any sum.
+    #[inline]
     pub fn forward(&self, f: &SVector<f32, F>) -> Forward<H> {
-        let hidden = (self.w1 * f + self.b1).map(libm::tanhf);
-        let r = self.w2.dot(&hidden) + self.b2;
-        Forward { hidden, r }
+        let mut u = [0.0f32; H];
+        let mut columns = self.w1.as_slice().chunks_exact(H).zip(f.iter());
+        if let Some((col, &fj)) = columns.next() {
+            for (ui, &w) in u.iter_mut().zip(col) {
+                *ui = w * fj;
+            }
+        }
+        for (col, &fj) in columns {
+            for (ui, &w) in u.iter_mut().zip(col) {
+                *ui += w * fj;
+            }
+        }
+        let mut hidden = SVector::<f32, H>::zeros();
+        for ((h, &ui), &b) in hidden.iter_mut().zip(&u).zip(self.b1.iter()) {
+            *h = crate::math::tanh(ui + b);
+        }
+        let mut terms = self.w2.iter().zip(hidden.iter());
+        let mut r = match terms.next() {
+            Some((&w, &h)) => w * h,
+            None => 0.0,
+        };
+        for (&w, &h) in terms {
+            r += w * h;
+        }
+        Forward {
+            hidden,
+            r: r + self.b2,
+        }
     }
 
     /// Adds `dr * d r_phi(f) / d phi` to `grad` (backward pass of one candidate).

@@ -5,10 +5,13 @@
 //! checks every invariant before anything is replaced, so a bad blob leaves
 //! the running adapter bit-identical.
 //!
-//! # Format (version 1)
+//! # Format (version 2)
 //!
 //! The postcard encoding of the tuple
-//! `(StateHeader { magic: *b"CGPI", version: 1, n, f, h, k, m }, Adapter)`.
+//! `(StateHeader { magic: *b"CGPI", version: 2, numerics, dims: [n, f, h, k, m] }, Adapter)`,
+//! where `numerics` is the [`crate::NUMERICS_VERSION`] of the writer: a blob
+//! of other numerics is refused (its memory and parameters would continue
+//! with different arithmetic). Version 1 had no `numerics` field.
 //! `Adapter` is its serde derive: configuration, retained state (`phi`, then
 //! `omega`), verification memory (entries in storage order, then the ring
 //! index), the pending decision, the counters. Floats are little-endian IEEE
@@ -26,13 +29,15 @@ use crate::step::{validate_step, K};
 /// First bytes of every state blob.
 pub const STATE_MAGIC: [u8; 4] = *b"CGPI";
 /// Version of the state blob format.
-pub const STATE_VERSION: u16 = 1;
+pub const STATE_VERSION: u16 = 2;
 
 /// The blob header: magic, format version and the adapter's capacities.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub struct StateHeader {
     pub magic: [u8; 4],
     pub version: u16,
+    /// [`crate::NUMERICS_VERSION`] of the writer.
+    pub numerics: u16,
     /// `[N, F, H, K, M]`.
     pub dims: [u16; 5],
 }
@@ -54,6 +59,8 @@ pub enum StateError {
     BadMagic,
     /// A format version this build does not read.
     UnsupportedVersion { found: u16 },
+    /// The blob was written with other numerics ([`crate::NUMERICS_VERSION`]).
+    NumericsMismatch { found: u16, expected: u16 },
     /// The blob was written by an adapter with other capacities.
     DimensionMismatch { found: [u16; 5], expected: [u16; 5] },
     /// The bytes are not a valid encoding (truncated or corrupt).
@@ -76,6 +83,10 @@ impl fmt::Display for StateError {
             StateError::UnsupportedVersion { found } => {
                 write!(f, "state format version {found} is not supported (this build reads {STATE_VERSION})")
             }
+            StateError::NumericsMismatch { found, expected } => write!(
+                f,
+                "state written with numerics version {found}, this build computes with numerics version {expected}"
+            ),
             StateError::DimensionMismatch { found, expected } => write!(
                 f,
                 "state for capacities [N, F, H, K, M] = {found:?}, this adapter has {expected:?}"
@@ -138,6 +149,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         StateHeader {
             magic: STATE_MAGIC,
             version: STATE_VERSION,
+            numerics: crate::NUMERICS_VERSION,
             dims: Self::DIMS,
         }
     }
@@ -182,6 +194,12 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         if header.version != STATE_VERSION {
             return Err(StateError::UnsupportedVersion {
                 found: header.version,
+            });
+        }
+        if header.numerics != crate::NUMERICS_VERSION {
+            return Err(StateError::NumericsMismatch {
+                found: header.numerics,
+                expected: crate::NUMERICS_VERSION,
             });
         }
         if header.dims != Self::DIMS {

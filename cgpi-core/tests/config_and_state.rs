@@ -168,7 +168,24 @@ fn state_blob_errors_are_typed_and_harmless() {
     bad[4] = 9; // version varint
     check(&bad, StateError::UnsupportedVersion { found: 9 });
     let mut bad = blob.clone();
-    bad[5] = 5; // N, the first dimension varint
+    bad[5] = 1; // numerics version varint
+    check(
+        &bad,
+        StateError::NumericsMismatch {
+            found: 1,
+            expected: cgpi_core::NUMERICS_VERSION,
+        },
+    );
+    assert_eq!(
+        StateError::NumericsMismatch {
+            found: 1,
+            expected: 2
+        }
+        .to_string(),
+        "state written with numerics version 1, this build computes with numerics version 2"
+    );
+    let mut bad = blob.clone();
+    bad[6] = 5; // N, the first dimension varint
     check(
         &bad,
         StateError::DimensionMismatch {

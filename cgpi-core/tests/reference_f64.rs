@@ -32,12 +32,18 @@
 //!   alpha` for a logit; `1 + max|z| + |logsumexp|` for log-probabilities, the
 //!   drift and, relatively, the probabilities; `1 + mean_k |nrm|` for credit).
 //!   One reranker output takes `F + H + 2` multiply-adds plus a `tanh`
-//!   (`~15` roundings here), a log-softmax `N + 3` more, so `c ~ 30` in the
+//!   (`~15` roundings here; the crate's own `math::tanh` of numerics version 2
+//!   is within 7 ulp, `4.2e-7` absolute, of the exact value, i.e. it counts
+//!   as about 7 roundings of a quantity below 1, and `math::exp` and
+//!   `math::log` within 1 ulp, as libm's were), a log-softmax `N + 3` more, so `c ~ 30` in the
 //!   worst case; independent roundings add like a random walk, `sqrt(30) ~ 5.5`,
 //!   and `16` leaves about a factor 3 over that. For our magnitudes (`|z| <= 5`)
 //!   this is `~1e-5` absolute, an order of magnitude tighter than the usual
-//!   `1e-4` relative-or-absolute. Observed: worst error is about 6 % of the
-//!   tolerance for these quantities (run with `--nocapture` to see the table).
+//!   `1e-4` relative-or-absolute. Observed: worst error is about 10 % of the
+//!   tolerance for these quantities (logits 9.7 %, probabilities 7.0 %, drift
+//!   4.2 %, credit 6.1 %; with libm's transcendentals of numerics version 1
+//!   it was 5.3 %, 5.1 %, 4.2 %, 6.1 %), so the tolerances stand unchanged
+//!   (run with `--nocapture` to see the table).
 //! * parameters after a retention: the crate's gradient is taken to be within
 //!   `dg_q = TOL_C * u * gerr_q` of the exact one, where `gerr_q` is a
 //!   first-order running-error estimate computed by the reference alongside

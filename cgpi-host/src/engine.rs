@@ -202,6 +202,7 @@ impl<E, W: Write> Recorder<E, W> {
             Some(out) => {
                 let header = LogHeader {
                     version: LOG_VERSION,
+                    numerics: cgpi_core::NUMERICS_VERSION,
                     dims: engine.dims(),
                     config: engine.config()?,
                     initial_state: engine.state()?,

@@ -436,6 +436,7 @@ fn import_with<const N: usize, const F: usize, const H: usize, const M: usize>(
     };
     let log_header = LogHeader {
         version: LOG_VERSION,
+        numerics: cgpi_core::NUMERICS_VERSION,
         dims: Adapter::<N, F, H, M>::DIMS,
         config: *adapter.config(),
         initial_state: Engine::<N, F>::state(&mut adapter)?,

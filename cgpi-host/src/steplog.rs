@@ -3,7 +3,7 @@
 //! Owns: the file format, its writer and its reader. Must not touch: the
 //! adapter; a log records what went in and what came out.
 //!
-//! # Format (version 1)
+//! # Format (version 2)
 //!
 //! ```text
 //! file    = magic record(header) record(step)*
@@ -11,7 +11,10 @@
 //! record  = len: u32 le | body: postcard, len bytes | crc32(body): u32 le
 //! ```
 //!
-//! The header holds the format version, the adapter's dimensions, its
+//! The header holds the format version, the numerics version
+//! ([`cgpi_core::NUMERICS_VERSION`] of the writer: a log of other numerics is
+//! refused, since its recorded outputs would not replay bit for bit; version 1
+//! had no such field), the adapter's dimensions, its
 //! configuration and its complete initial state blob (so a replay starts
 //! from exactly the same state, even in the middle of a deployment). Each
 //! step record holds the inputs (whether an episode began, the candidates,
@@ -33,7 +36,7 @@ use serde::{Deserialize, Serialize};
 /// First bytes of a step log.
 pub const LOG_MAGIC: [u8; 8] = *b"CGPISTEP";
 /// Version of the step-log format.
-pub const LOG_VERSION: u16 = 1;
+pub const LOG_VERSION: u16 = 2;
 /// Largest record accepted (a corrupt length must not allocate gigabytes).
 pub const MAX_RECORD: u32 = 1 << 24;
 
@@ -41,6 +44,8 @@ pub const MAX_RECORD: u32 = 1 << 24;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LogHeader {
     pub version: u16,
+    /// [`cgpi_core::NUMERICS_VERSION`] of the writer.
+    pub numerics: u16,
     /// `[N, F, H, K, M]` of the adapter that produced the log.
     pub dims: [u16; 5],
     pub config: Config,
@@ -129,6 +134,11 @@ pub enum LogError {
     BadMagic,
     /// A format version this build does not read.
     UnsupportedVersion(u16),
+    /// The log was written with other numerics.
+    NumericsMismatch {
+        found: u16,
+        expected: u16,
+    },
     /// Record `index` (0 = header) is cut off at byte `offset`.
     Truncated {
         index: usize,
@@ -168,6 +178,10 @@ impl fmt::Display for LogError {
             LogError::UnsupportedVersion(v) => write!(
                 f,
                 "step log format version {v} is not supported (this build reads {LOG_VERSION})"
+            ),
+            LogError::NumericsMismatch { found, expected } => write!(
+                f,
+                "step log written with numerics version {found}, this build computes with numerics version {expected}: its outputs would not replay bit for bit"
             ),
             LogError::Truncated { index, offset } => write!(
                 f,
@@ -308,6 +322,12 @@ impl StepLog {
         if header.version != LOG_VERSION {
             return Err(LogError::UnsupportedVersion(header.version));
         }
+        if header.numerics != cgpi_core::NUMERICS_VERSION {
+            return Err(LogError::NumericsMismatch {
+                found: header.numerics,
+                expected: cgpi_core::NUMERICS_VERSION,
+            });
+        }
         let mut steps = Vec::new();
         loop {
             let index = steps.len() + 1;
@@ -339,5 +359,43 @@ impl StepLog {
                 Err(e) => return Err(e),
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(numerics: u16) -> LogHeader {
+        LogHeader {
+            version: LOG_VERSION,
+            numerics,
+            dims: [1, 1, 1, 4, 1],
+            config: Config::default(),
+            initial_state: Vec::new(),
+            writer: "test".into(),
+        }
+    }
+
+    fn bytes(h: &LogHeader) -> Vec<u8> {
+        LogWriter::new(Vec::new(), h).unwrap().into_inner()
+    }
+
+    #[test]
+    fn a_log_of_other_numerics_is_refused_naming_both_versions() {
+        assert!(StepLog::parse(&bytes(&header(cgpi_core::NUMERICS_VERSION))).is_ok());
+        let other = cgpi_core::NUMERICS_VERSION + 7;
+        let err = StepLog::parse(&bytes(&header(other))).unwrap_err();
+        assert!(matches!(
+            err,
+            LogError::NumericsMismatch { found, expected }
+                if found == other && expected == cgpi_core::NUMERICS_VERSION
+        ));
+        let msg = err.to_string();
+        assert!(
+            msg.contains(&format!("numerics version {other}"))
+                && msg.contains(&format!("numerics version {}", cgpi_core::NUMERICS_VERSION)),
+            "{msg}"
+        );
     }
 }

@@ -185,6 +185,7 @@ pub fn run_logged(
     state.truncate(n);
     let header = crate::steplog::LogHeader {
         version: crate::steplog::LOG_VERSION,
+        numerics: cgpi_core::NUMERICS_VERSION,
         dims: SimAdapter::DIMS,
         config: *cfg,
         initial_state: state,

@@ -1,0 +1,192 @@
+//! Deterministic transcendentals: `tanh`, `exp` and `log` of an `f32`.
+//!
+//! Owns: the three functions the method needs (`method.md` §1: the reranker's
+//! `tanh`, the softmax's `exp` and `log`), written only with IEEE 754 `+ - * /`,
+//! comparisons, integer conversions and bit manipulation. No `mul_add`, no
+//! table, no call into `libm` or the platform: Rust neither fuses nor
+//! reorders float operations, so each function returns the same bits on
+//! x86-64, AArch64 and the Cortex-M4F, in every build profile. Changing any
+//! operation here changes the numerics: bump [`crate::NUMERICS_VERSION`].
+//! Must not touch: anything else; these are pure functions.
+//!
+//! # Accuracy (against an `f64` reference, over the whole `f32` range)
+//!
+//! Measured by `tests/math.rs` (a sweep of every 127th bit pattern of each
+//! sign, plus the edges), as an error in units in the last place (ulp) of
+//! the correctly rounded `f32` result:
+//!
+//! | function | algorithm | max error |
+//! |---|---|---|
+//! | [`exp`] | Cody–Waite reduction by `ln 2`, fdlibm's rational kernel, exact scaling by `2^k` | 1 ulp (0.90 measured, subnormal results included) |
+//! | [`log`] | fdlibm's reduction to `[sqrt(2)/2, sqrt(2)]` and `log(1+f) = 2 atanh(f/(2+f))` kernel | 1 ulp (0.83 measured) |
+//! | [`tanh`] | odd rational `x P(x^2) / Q(x^2)` of degree 13/6 on `[-7.905, 7.905]`, `±1` beyond, `x` below `4e-4` | 7 ulp (6.87 at 5.97), absolute error below `4.2e-7` everywhere |
+//!
+//! Edges: `exp(NaN) = NaN`, `exp(-inf) = 0`, `exp(+inf) = +inf`, `exp(x) = +inf`
+//! for `x >= 88.72284`, `exp(x) = 0` for `x <= -103.97208`; `log(NaN) = NaN`,
+//! `log(x < 0) = NaN`, `log(±0) = -inf`, `log(+inf) = +inf`, subnormals exact
+//! in the reduction; `tanh(NaN) = NaN`, `tanh(±inf) = ±1`, `tanh(±0) = ±0`,
+//! `tanh(subnormal) = subnormal` (the same value).
+
+/// `ln 2` split so that `k * LN2_HI` is exact for `|k| < 2^9` (fdlibm).
+const EXP_LN2_HI: f32 = f32::from_bits(0x3f31_7200);
+const EXP_LN2_LO: f32 = f32::from_bits(0x35bf_be8e);
+const INV_LN2: f32 = f32::from_bits(0x3fb8_aa3b);
+/// fdlibm `expf` kernel: `|x (e^x + 1) / (e^x - 1) - p(x)| < 2^-27.74` on `[-0.3457, 0.3457]`.
+const EXP_P1: f32 = f32::from_bits(0x3e2a_aa8f);
+const EXP_P2: f32 = f32::from_bits(0xbb35_5215);
+
+/// `e^x`.
+pub fn exp(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let negative = bits >> 31 != 0;
+    let abs = bits & 0x7fff_ffff;
+    if abs > 0x7f80_0000 {
+        return x; // NaN
+    }
+    if abs >= 0x42ae_ac50 {
+        // |x| >= 87.33655: overflow, underflow, or a (sub)normal edge result.
+        if !negative && abs >= 0x42b1_7218 {
+            return f32::INFINITY; // x >= 88.72284 (ln f32::MAX = 88.7228391)
+        }
+        if negative && abs >= 0x42cf_f1b5 {
+            return 0.0; // x <= -103.97208: below half the smallest subnormal
+        }
+    }
+    let (k, hi, lo) = if abs > 0x3eb1_7218 {
+        // |x| > ln(2)/2: x = k ln 2 + r with |r| <= ln(2)/2.
+        let k: i32 = if abs > 0x3f85_1592 {
+            let t = INV_LN2 * x;
+            // Round half away from zero; `as` truncates towards zero.
+            if negative {
+                (t - 0.5) as i32
+            } else {
+                (t + 0.5) as i32
+            }
+        } else if negative {
+            -1
+        } else {
+            1
+        };
+        let kf = k as f32;
+        (k, x - kf * EXP_LN2_HI, kf * EXP_LN2_LO)
+    } else if abs > 0x3900_0000 {
+        (0, x, 0.0)
+    } else {
+        // |x| <= 2^-14: e^x = 1 + x to within half an ulp.
+        return 1.0 + x;
+    };
+    let r = hi - lo;
+    let rr = r * r;
+    let c = r - rr * (EXP_P1 + rr * EXP_P2);
+    let y = 1.0 + (((r * c) / (2.0 - c) - lo) + hi);
+    scale_by_pow2(y, k)
+}
+
+/// `y * 2^k` for `y` in `[0.5, 2]` and `k` in `[-150, 128]`, with a single rounding.
+fn scale_by_pow2(y: f32, k: i32) -> f32 {
+    if k > 127 {
+        pow2(k - 1) * (y * 2.0)
+    } else if k < -125 {
+        // Exact into the normal range, then one rounding into the subnormals.
+        (y * pow2(k + 100)) * pow2(-100)
+    } else {
+        y * pow2(k)
+    }
+}
+
+/// `2^k` for `k` in `[-126, 127]`, built from its bits.
+fn pow2(k: i32) -> f32 {
+    f32::from_bits(((k + 127) as u32) << 23)
+}
+
+const LOG_LN2_HI: f32 = f32::from_bits(0x3f31_7180);
+const LOG_LN2_LO: f32 = f32::from_bits(0x3717_f7d1);
+/// fdlibm `logf` kernel: `|(log(1+s) - log(1-s))/s - Lg(s)| < 2^-34.24`.
+const LG1: f32 = f32::from_bits(0x3f2a_aaaa);
+const LG2: f32 = f32::from_bits(0x3ecc_ce13);
+const LG3: f32 = f32::from_bits(0x3e91_e9ee);
+const LG4: f32 = f32::from_bits(0x3e78_9e26);
+
+/// `ln x`.
+pub fn log(x: f32) -> f32 {
+    let mut ix = x.to_bits();
+    let mut k: i32 = 0;
+    if ix < 0x0080_0000 || ix >> 31 != 0 {
+        if ix << 1 == 0 {
+            return f32::NEG_INFINITY; // ±0
+        }
+        if ix >> 31 != 0 {
+            return f32::NAN; // x < 0, -inf, or a NaN with the sign bit
+        }
+        // Subnormal: scale into the normal range (exact).
+        k -= 25;
+        ix = (x * f32::from_bits(0x4c00_0000)).to_bits(); // x * 2^25
+    } else if ix >= 0x7f80_0000 {
+        return x; // +inf or NaN
+    } else if ix == 0x3f80_0000 {
+        return 0.0;
+    }
+    // x = 2^k (1 + f) with 1 + f in [sqrt(2)/2, sqrt(2)).
+    ix = ix.wrapping_add(0x3f80_0000 - 0x3f35_04f3);
+    k += (ix >> 23) as i32 - 0x7f;
+    ix = (ix & 0x007f_ffff) + 0x3f35_04f3;
+    let f = f32::from_bits(ix) - 1.0;
+    let s = f / (2.0 + f);
+    let z = s * s;
+    let w = z * z;
+    let t1 = w * (LG2 + w * LG4);
+    let t2 = z * (LG1 + w * LG3);
+    let r = t2 + t1;
+    let hfsq = 0.5 * f * f;
+    let dk = k as f32;
+    (((s * (hfsq + r) + dk * LOG_LN2_LO) - hfsq) + f) + dk * LOG_LN2_HI
+}
+
+/// Beyond this, `tanh` is `±1` (the rational below reaches `1 - 2.7e-7` there).
+const TANH_CLAMP: f32 = 7.905_311;
+/// Below this, `tanh(x) = x` to within half an ulp (`x^3/3 < 2^-25 x`).
+const TANH_TINY: f32 = 0.000_4;
+// Odd rational minimax fit x P(x^2) / Q(x^2) on [-7.905, 7.905]
+// (the coefficients of Eigen's `generic_fast_tanh_float`).
+const TANH_A1: f32 = 4.893_524_6e-3;
+const TANH_A3: f32 = 6.372_619_3e-4;
+const TANH_A5: f32 = 1.485_722_4e-5;
+const TANH_A7: f32 = 5.122_297e-8;
+const TANH_A9: f32 = -8.604_671_5e-11;
+const TANH_A11: f32 = 2.000_188e-13;
+const TANH_A13: f32 = -2.760_768_5e-16;
+const TANH_B0: f32 = 4.893_525e-3;
+const TANH_B2: f32 = 2.268_434_6e-3;
+const TANH_B4: f32 = 1.185_347_1e-4;
+const TANH_B6: f32 = 1.198_258_4e-6;
+
+/// `tanh x`.
+#[inline]
+pub fn tanh(x: f32) -> f32 {
+    // Saturate (NaN fails both comparisons and stays NaN).
+    let c = if x > TANH_CLAMP {
+        TANH_CLAMP
+    } else if x < -TANH_CLAMP {
+        -TANH_CLAMP
+    } else {
+        x
+    };
+    let x2 = c * c;
+    let p = ((((((TANH_A13 * x2 + TANH_A11) * x2 + TANH_A9) * x2 + TANH_A7) * x2 + TANH_A5) * x2
+        + TANH_A3)
+        * x2
+        + TANH_A1)
+        * c;
+    let q = ((TANH_B6 * x2 + TANH_B4) * x2 + TANH_B2) * x2 + TANH_B0;
+    let t = p / q;
+    if x > TANH_CLAMP {
+        1.0
+    } else if x < -TANH_CLAMP {
+        -1.0
+    } else if c > -TANH_TINY && c < TANH_TINY {
+        // |x| < 4e-4 (also keeps ±0 and subnormals exact).
+        x
+    } else {
+        t
+    }
+}
