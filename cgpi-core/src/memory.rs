@@ -54,6 +54,17 @@ impl<const N: usize, const F: usize> MemoryEntry<N, F> {
         }
     }
 
+    /// Non-empty, the action in range, every number finite (state import).
+    pub(crate) fn is_well_formed(&self) -> bool {
+        !self.candidates.is_empty()
+            && usize::from(self.action) < self.candidates.len()
+            && self.clipped_credit.is_finite()
+            && self
+                .candidates
+                .iter()
+                .all(|c| c.base_logit.is_finite() && c.features.iter().all(|x| x.is_finite()))
+    }
+
     fn pairs(&self) -> impl Iterator<Item = (f32, &SVector<f32, F>)> {
         self.candidates.iter().map(|c| (c.base_logit, &c.features))
     }
@@ -215,21 +226,35 @@ impl<const N: usize, const F: usize, const M: usize> VerificationMemory<N, F, M>
 
     /// Structural invariants, for state import: ring index in range, each
     /// entry non-empty with its action in range and finite numbers.
+    #[cfg(test)]
     pub(crate) fn is_well_formed(&self) -> bool {
-        let ring_ok = if self.entries.len() < M {
-            self.oldest == 0
+        Self::ring_well_formed(self.entries.len(), self.oldest)
+            && self.entries.iter().all(MemoryEntry::is_well_formed)
+    }
+
+    /// The ring index is 0 until the buffer is full, then below `M`.
+    pub(crate) fn ring_well_formed(len: usize, oldest: u16) -> bool {
+        if len < M {
+            oldest == 0
         } else {
-            usize::from(self.oldest) < M
-        };
-        ring_ok
-            && self.entries.iter().all(|e| {
-                !e.candidates.is_empty()
-                    && usize::from(e.action) < e.candidates.len()
-                    && e.clipped_credit.is_finite()
-                    && e.candidates.iter().all(|c| {
-                        c.base_logit.is_finite() && c.features.iter().all(|x| x.is_finite())
-                    })
-            })
+            len == M && usize::from(oldest) < M
+        }
+    }
+
+    /// State import, in place: empties the memory before [`Self::restore_entry`]
+    /// appends the blob's entries in storage order.
+    pub(crate) fn restore_begin(&mut self) {
+        self.clear();
+    }
+
+    /// Appends an entry in storage order (state import; at most `M`).
+    pub(crate) fn restore_entry(&mut self, entry: MemoryEntry<N, F>) {
+        let _ = self.entries.push(entry);
+    }
+
+    /// Sets the ring index after the entries are restored.
+    pub(crate) fn restore_end(&mut self, oldest: u16) {
+        self.oldest = oldest;
     }
 }
 

@@ -1,9 +1,10 @@
 //! Exporting, importing and fingerprinting the whole adapter state.
 //!
 //! Owns: the versioned state blob (postcard) and its 64-bit FNV-1a digest.
-//! Must not touch: the method. Import builds a complete new adapter and
-//! checks every invariant before anything is replaced, so a bad blob leaves
-//! the running adapter bit-identical.
+//! Must not touch: the method. Import checks every invariant of the blob,
+//! part by part, before anything is replaced (then decodes it a second time
+//! in place), so a bad blob leaves the running adapter bit-identical and no
+//! second adapter is ever on the stack.
 //!
 //! # Format (version 2)
 //!
@@ -22,9 +23,13 @@ use postcard::experimental::max_size::MaxSize;
 use postcard::ser_flavors::Flavor;
 use serde::{Deserialize, Serialize};
 
-use crate::adapter::Adapter;
-use crate::config::ConfigError;
-use crate::step::{validate_step, K};
+use heapless::Vec;
+
+use crate::adapter::{Adapter, RetainedState};
+use crate::config::{Config, ConfigError};
+use crate::memory::{MemoryEntry, VerificationMemory};
+use crate::report::Counters;
+use crate::step::{validate_step, Candidate, K};
 
 /// First bytes of every state blob.
 pub const STATE_MAGIC: [u8; 4] = *b"CGPI";
@@ -186,8 +191,68 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
 
     /// Decodes and checks a state blob into a new adapter.
     pub fn from_state(bytes: &[u8]) -> Result<Self, StateError> {
-        let (header, rest) =
-            postcard::take_from_bytes::<StateHeader>(bytes).map_err(|_| StateError::Decode)?;
+        Self::check_state(bytes)?;
+        let mut adapter = Adapter {
+            config: crate::config::Config::default(),
+            retained: crate::adapter::RetainedState::initial(0),
+            memory: VerificationMemory::new(),
+            pending: None,
+            counters: Counters::default(),
+        };
+        adapter.apply_state(bytes)?;
+        Ok(adapter)
+    }
+
+    /// Replaces this adapter's whole state with a blob's; on error nothing changes.
+    ///
+    /// In place, without a second adapter (which a microcontroller could not
+    /// hold on its stack): the blob is first decoded and checked part by part
+    /// (configuration, retained state, one memory entry at a time, pending
+    /// decision, counters), each part dropped once checked; only a blob that
+    /// passes every check is decoded a second time, straight into `self`.
+    pub fn import_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
+        Self::check_state(bytes)?;
+        self.apply_state(bytes)
+    }
+
+    /// Every check of an import, keeping at most one part of the blob at a time.
+    fn check_state(bytes: &[u8]) -> Result<(), StateError> {
+        let rest = Self::check_header(bytes)?;
+        let (config, rest) = take::<Config>(rest)?;
+        config.validate(M).map_err(StateError::InvalidConfig)?;
+        let (retained, rest) = take::<RetainedState<F, H>>(rest)?;
+        if !(retained.params.is_finite() && retained.optimizer.is_finite()) {
+            return Err(StateError::Corrupt(StatePart::Retained));
+        }
+        let (len, mut rest) = take::<u32>(rest)?;
+        let len = len as usize;
+        if len > M {
+            return Err(StateError::Corrupt(StatePart::Memory));
+        }
+        for _ in 0..len {
+            let (entry, r) = take::<MemoryEntry<N, F>>(rest)?;
+            if !entry.is_well_formed() {
+                return Err(StateError::Corrupt(StatePart::Memory));
+            }
+            rest = r;
+        }
+        let (oldest, rest) = take::<u16>(rest)?;
+        if !VerificationMemory::<N, F, M>::ring_well_formed(len, oldest) {
+            return Err(StateError::Corrupt(StatePart::Memory));
+        }
+        let (pending, rest) = take::<Option<Vec<Candidate<F>, N>>>(rest)?;
+        if let Some(p) = pending.as_deref() {
+            validate_step::<N, F>(p).map_err(|_| StateError::Corrupt(StatePart::Pending))?;
+        }
+        let (_counters, rest) = take::<Counters>(rest)?;
+        if !rest.is_empty() {
+            return Err(StateError::TrailingBytes);
+        }
+        Ok(())
+    }
+
+    fn check_header(bytes: &[u8]) -> Result<&[u8], StateError> {
+        let (header, rest) = take::<StateHeader>(bytes)?;
         if header.magic != STATE_MAGIC {
             return Err(StateError::BadMagic);
         }
@@ -208,35 +273,38 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
                 expected: Self::DIMS,
             });
         }
-        let (adapter, rest) =
-            postcard::take_from_bytes::<Self>(rest).map_err(|_| StateError::Decode)?;
-        if !rest.is_empty() {
-            return Err(StateError::TrailingBytes);
-        }
-        adapter
-            .config
-            .validate(M)
-            .map_err(StateError::InvalidConfig)?;
-        if !(adapter.retained.params.is_finite() && adapter.retained.optimizer.is_finite()) {
-            return Err(StateError::Corrupt(StatePart::Retained));
-        }
-        if !adapter.memory.is_well_formed() {
-            return Err(StateError::Corrupt(StatePart::Memory));
-        }
-        if let Some(p) = adapter.pending.as_deref() {
-            validate_step::<N, F>(p).map_err(|_| StateError::Corrupt(StatePart::Pending))?;
-        }
-        let mut adapter = adapter;
-        let alpha = adapter.config.alpha;
-        adapter
-            .memory
-            .refresh_terms(&adapter.retained.params, alpha);
-        Ok(adapter)
+        Ok(rest)
     }
 
-    /// Replaces this adapter's whole state with a blob's; on error nothing changes.
-    pub fn import_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
-        *self = Self::from_state(bytes)?;
+    /// Decodes a blob that passed [`Self::check_state`] into `self`, part by
+    /// part (the field order of the `Adapter` serde derive), then refreshes
+    /// the memory's cached terms of `J(phi_t)`. The bytes decoded once
+    /// already, so no step here can fail; the errors are for the type system.
+    fn apply_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
+        let rest = Self::check_header(bytes)?;
+        let (config, rest) = take::<Config>(rest)?;
+        self.config = config;
+        let (retained, rest) = take::<RetainedState<F, H>>(rest)?;
+        self.retained = retained;
+        let (len, mut rest) = take::<u32>(rest)?;
+        self.memory.restore_begin();
+        for _ in 0..len {
+            let (entry, r) = take::<MemoryEntry<N, F>>(rest)?;
+            self.memory.restore_entry(entry);
+            rest = r;
+        }
+        let (oldest, rest) = take::<u16>(rest)?;
+        self.memory.restore_end(oldest);
+        let (pending, rest) = take::<Option<Vec<Candidate<F>, N>>>(rest)?;
+        self.pending = pending;
+        let (counters, _) = take::<Counters>(rest)?;
+        self.counters = counters;
+        self.memory
+            .refresh_terms(&self.retained.params, self.config.alpha);
         Ok(())
     }
+}
+
+fn take<'a, T: Deserialize<'a>>(bytes: &'a [u8]) -> Result<(T, &'a [u8]), StateError> {
+    postcard::take_from_bytes::<T>(bytes).map_err(|_| StateError::Decode)
 }

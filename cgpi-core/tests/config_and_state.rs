@@ -157,9 +157,14 @@ fn state_blob_errors_are_typed_and_harmless() {
 
     let mut target = busy_adapter();
     let before = target.digest();
+    let before_value = target.clone();
     let mut check = |bytes: &[u8], want: StateError| {
         assert_eq!(target.import_state(bytes), Err(want));
         assert_eq!(target.digest(), before, "a failed import changed the state");
+        // Import is in place: even a blob that fails at its last byte
+        // (trailing bytes, cut-off counters) leaves every field, the cached
+        // terms of J included, as it was.
+        assert_eq!(target, before_value, "a failed import changed the adapter");
     };
     let mut bad = blob.clone();
     bad[0] = b'X';
@@ -216,9 +221,21 @@ fn state_blob_errors_are_typed_and_harmless() {
     nan[pos..pos + 4].copy_from_slice(&f32::NAN.to_le_bytes());
     check(&nan, StateError::Corrupt(StatePart::Retained));
 
-    // And the good blob imports.
+    // And the good blob imports, in place, into exactly the exported adapter:
+    // the cached terms of J(phi_t), rebuilt from the blob, equal the ones the
+    // running adapter kept up to date step by step.
     assert!(target.import_state(&blob).is_ok());
     assert_eq!(target.digest(), a.digest());
+    assert_eq!(target, a);
+    assert_eq!(A::from_state(&blob).unwrap(), a);
+}
+
+#[test]
+fn cached_j_of_the_retained_parameters_has_the_bits_of_a_full_pass() {
+    let a = busy_adapter();
+    assert!(a.memory().len() > 1 && a.counters().retained > 0);
+    let full = a.memory().objective(&a.retained().params, a.config().alpha);
+    assert_eq!(a.memory().retained_objective().to_bits(), full.to_bits());
 }
 
 /// Offset of W1[0] in the blob: the bytes of its f32 value, searched after the config.
