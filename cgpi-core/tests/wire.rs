@@ -322,7 +322,10 @@ fn service_matches_the_core_and_refuses_bad_requests() {
         &req(next(), RequestBody::Decide(heapless::Vec::new())),
         &|r| handler_error(r) == Some(HandlerError::Decide(DecideError::NoCandidates)),
     );
-    // Too many candidates: encoded with a wider message type.
+    // Too many candidates, encoded with a wider message type: longer than
+    // any request frame, so it is refused at the link layer (`Oversize`),
+    // and with `seq: None`, since no CRC verified the bytes that would name
+    // it (the candidate count is not read from an unverified prefix).
     let many: Vec<Candidate<F>> = (0..N + 1)
         .map(|_| Candidate::movement(0.0, [0.0; F], [0.0; 4]))
         .collect();
@@ -330,12 +333,9 @@ fn service_matches_the_core_and_refuses_bad_requests() {
         seq: next(),
         body: RequestBody::Decide(heapless::Vec::from_slice(&many).unwrap()),
     });
+    assert!(wide.len() > RX);
     check(&mut svc, &wide, &|r| {
-        handler_error(r)
-            == Some(HandlerError::Decide(DecideError::TooManyCandidates {
-                given: 9,
-                capacity: 8,
-            }))
+        r.seq.is_none() && r.body == ResponseBody::Error(WireError::Link(LinkError::Oversize))
     });
     // Unknown tag: a valid frame whose payload is seq 5, tag 42.
     let payload = [0x05u8, 0x2A];
@@ -410,7 +410,8 @@ fn service_matches_the_core_and_refuses_bad_requests() {
         panic!()
     };
     assert!(st.frames_bad >= 4 && st.duplicates == 200, "{st:?}");
-    assert!(st.errors[ErrorKind::Decide as usize] >= 5);
+    assert!(st.errors[ErrorKind::Decide as usize] >= 4);
+    assert!(st.errors[ErrorKind::Oversize as usize] >= 2);
     assert!(st.errors[ErrorKind::WrongPhase as usize] == 1);
     assert!(st.errors[ErrorKind::UnknownMessage as usize] == 1);
     assert!(errors >= 7);
@@ -595,6 +596,8 @@ mod fuzz {
             for f in &frames {
                 let r = decode_response(f);
                 prop_assert!(matches!(r.body, ResponseBody::Error(_)), "{:?}", r);
+                // No CRC verified these bytes, so no answer names a seq.
+                prop_assert_eq!(r.seq, None, "{:?}", r);
             }
             prop_assert_eq!(svc.adapter().digest(), before);
             // And it still serves: a delimiter ends any half frame (which may
@@ -629,9 +632,76 @@ mod fuzz {
             for f in &frames {
                 let r = decode_response(f);
                 prop_assert!(matches!(r.body, ResponseBody::Error(_)), "{:?}", r);
+                prop_assert_eq!(r.seq, None, "{:?}", r);
             }
             prop_assert_eq!(svc.adapter().digest(), before);
         }
+    }
+}
+
+/// Issue 9, item 1: a lost delimiter merges a valid `Decide` with its retry
+/// into one oversize frame, and a dropped byte turns the next COBS code into
+/// the "candidate count". No CRC has checked those bytes, so the answer must
+/// not carry the request's `seq` (the host would take it as final and report
+/// a valid decision as refused). It is `seq: None`, the host retries with the
+/// same `seq`, and the decision is applied exactly once.
+#[test]
+fn merged_or_damaged_frames_never_answer_with_a_seq() {
+    // Eight candidates whose bytes are all non-zero except the kind tag
+    // (0 = Move): after the count, the COBS code is the distance to the next
+    // zero, far more than N.
+    let logits = [1.1f32, 1.2, 1.3, 1.4, 1.6, 1.7, 1.8, 1.9];
+    let step: Vec<Candidate<F>> = logits
+        .iter()
+        .map(|&z| Candidate::movement(z, [0.3; F], [0.7; 4]))
+        .collect();
+    let seq = 41;
+    let good = req(seq, RequestBody::Decide(step_vec(&step)));
+    // payload = seq (1 byte), tag 3, count 8, kind 0 ...: the first COBS
+    // block is `04 29 03 08`, then the code of the first candidate's block.
+    assert_eq!(&good[..4], &[0x04, 0x29, 0x03, 0x08]);
+    assert!(usize::from(good[4]) > N, "code {:#x}", good[4]);
+
+    let mut reference = Adapter::<N, F, H, M>::new(Config::default()).unwrap();
+    let want = reference.decide(&step).unwrap();
+
+    // (a) the frame, its delimiter lost, merged with its retry;
+    // (b) the same with the count byte dropped from the first copy (the
+    //     prefix then reads as `seq 41, Decide, count = next code > N`);
+    // (c) a dropped count byte alone (no merge: a COBS/CRC error).
+    let without_delimiter = &good[..good.len() - 1];
+    let mut dropped = without_delimiter.to_vec();
+    dropped.remove(3);
+    let cases: [(&str, Vec<u8>); 3] = [
+        (
+            "merged with its retry",
+            [without_delimiter, &good[..]].concat(),
+        ),
+        (
+            "dropped byte, merged with its retry",
+            [&dropped[..], &good[..]].concat(),
+        ),
+        ("dropped byte", [&dropped[..], &[0u8][..]].concat()),
+    ];
+    for (name, bytes) in cases {
+        let mut svc = Service::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
+        let before = svc.adapter().digest();
+        let r = call(&mut svc, &bytes);
+        assert_eq!(r.seq, None, "{name}: {r:?}");
+        assert!(
+            matches!(r.body, ResponseBody::Error(WireError::Link(_))),
+            "{name}: {r:?}"
+        );
+        assert_eq!(svc.adapter().digest(), before, "{name}: state changed");
+        // The host retries with the same seq: the decision is applied once.
+        let r = call(&mut svc, &good);
+        assert_eq!(r.seq, Some(seq), "{name}");
+        assert_eq!(r.body, ResponseBody::Scores(want.clone()), "{name}");
+        let digest = svc.adapter().digest();
+        let r = call(&mut svc, &good);
+        assert_eq!(r.body, ResponseBody::Scores(want.clone()), "{name}: cache");
+        assert_eq!(svc.adapter().digest(), digest, "{name}: applied twice");
+        assert_eq!(svc.adapter().counters().decisions, 1, "{name}");
     }
 }
 

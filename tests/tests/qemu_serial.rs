@@ -201,7 +201,9 @@ fn firmware_over_a_pty_matches_the_core_and_survives_bad_input() {
         WireError::Handler(HandlerError::Decide(DecideError::MultipleStops))
     );
     // Too many candidates: the host's Link refuses those itself, so send the
-    // frame of a wider message type as raw bytes.
+    // frame of a wider message type as raw bytes. It is longer than any
+    // request frame: refused at the link layer with `seq: None` (no CRC
+    // verified the bytes that would name it).
     let many: Vec<Candidate<F>> = (0..N + 1)
         .map(|j| Candidate::movement(j as f32, [0.0; F], [0.0; 4]))
         .collect();
@@ -211,15 +213,10 @@ fn firmware_over_a_pty_matches_the_core_and_survives_bad_input() {
     });
     let answers = link.send_raw(&wide, 1, quiet, max).unwrap();
     let r = answers[0].as_ref().unwrap();
-    assert_eq!(r.seq, Some(900_002));
+    assert_eq!(r.seq, None);
     assert_eq!(
         r.body,
-        ResponseBody::Error(WireError::Handler(HandlerError::Decide(
-            DecideError::TooManyCandidates {
-                given: 9,
-                capacity: 8
-            }
-        )))
+        ResponseBody::Error(WireError::Link(LinkError::Oversize))
     );
     // Observe before decide.
     assert_eq!(

@@ -82,7 +82,8 @@ pub enum Frame<'a> {
     Payload(&'a [u8]),
     /// A frame that failed at the link layer. For `Oversize` the first
     /// bytes of the frame (COBS-decoded as far as they go) are kept in
-    /// `prefix`, so that a handler can still name the request.
+    /// `prefix`, for diagnostics only: no CRC has verified them, so they
+    /// must never name a request (its `seq`) in an answer.
     Bad { error: LinkError, prefix: &'a [u8] },
 }
 

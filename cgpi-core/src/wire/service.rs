@@ -240,21 +240,13 @@ impl<
 
     fn handle(&mut self, frame: Frame<'_>) -> &[u8] {
         match frame {
-            Frame::Bad { error, prefix } => {
+            Frame::Bad { error, .. } => {
                 self.stats.frames_bad = self.stats.frames_bad.wrapping_add(1);
-                // An overlong Decide is named by its candidate count when the
-                // kept prefix shows it (no CRC covers it; only the error code
-                // depends on it, and nothing is applied).
-                if error == LinkError::Oversize {
-                    if let (Some(seq), Some(RequestBody::<N, F>::DECIDE_TAG), rest) = peek(prefix) {
-                        if let Ok((given, _)) = postcard::take_from_bytes::<u32>(rest) {
-                            if given as usize > N {
-                                let e = self.too_many(given);
-                                return self.reply_uncached(Some(seq), e);
-                            }
-                        }
-                    }
-                }
+                // No CRC has verified any byte of a bad frame, so nothing in it
+                // may name a request: a lost 0x00 merges a valid request with
+                // its retry into one oversize frame, a dropped byte turns a COBS
+                // code into a "count". The answer is `seq: None`, which tells
+                // the host to send the same frame again (issue 9, item 1).
                 self.reply_uncached(None, ResponseBody::Error(WireError::Link(error)))
             }
             Frame::Payload(body) => {
