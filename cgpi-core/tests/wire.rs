@@ -117,9 +117,65 @@ fn every_golden_frame_carries_an_independently_checked_crc() {
     ];
     for f in msgs {
         let mut raw = f[..f.len() - 1].to_vec();
-        let n = cgpi_core::wire::cobs::decode_in_place(&mut raw).unwrap();
+        let n = cobs::decode_in_place(&mut raw).unwrap();
         let (body, crc) = raw[..n].split_at(n - 4);
         assert_eq!(crc32_bitwise(body).to_le_bytes(), crc);
+    }
+}
+
+/// The `cobs` crate (which replaced a hand-written module) against the
+/// examples of the COBS paper / Wikipedia, and the 254-byte block boundary.
+#[test]
+fn cobs_crate_reproduces_the_published_examples() {
+    let examples: [(&[u8], &[u8]); 6] = [
+        (&[0x00], &[0x01, 0x01]),
+        (&[0x00, 0x00], &[0x01, 0x01, 0x01]),
+        (&[0x00, 0x11, 0x00], &[0x01, 0x02, 0x11, 0x01]),
+        (&[0x11, 0x22, 0x00, 0x33], &[0x03, 0x11, 0x22, 0x02, 0x33]),
+        (&[0x11, 0x22, 0x33, 0x44], &[0x05, 0x11, 0x22, 0x33, 0x44]),
+        (&[0x11, 0x00, 0x00, 0x00], &[0x02, 0x11, 0x01, 0x01, 0x01]),
+    ];
+    for (src, want) in examples {
+        let mut enc = [0u8; 16];
+        let n = cobs::try_encode(src, &mut enc).unwrap();
+        assert_eq!(&enc[..n], want);
+        let m = cobs::decode_in_place(&mut enc[..n]).unwrap();
+        assert_eq!(&enc[..m], src);
+    }
+    // 254 non-zero bytes: one full block `ff ..254..`, no trailing code
+    // (the paper's encoder may add `01`; both decode to the same bytes).
+    let ones = [1u8; 254];
+    let mut enc = [0u8; 300];
+    let n = cobs::try_encode(&ones, &mut enc).unwrap();
+    assert_eq!(n, 255);
+    assert_eq!(enc[0], 0xFF);
+    let mut with_code = enc[..n].to_vec();
+    with_code.push(0x01);
+    let m = cobs::decode_in_place(&mut with_code).unwrap();
+    assert_eq!(&with_code[..m], &ones[..]);
+    // Not COBS: a code pointing past the end.
+    assert!(cobs::decode_in_place(&mut [0x05, 0x11]).is_err());
+}
+
+/// Frames whose `payload ++ crc` is a multiple of 254 bytes (the block
+/// boundary), through the accumulator: every length from 1 to 600.
+#[test]
+fn frames_of_every_length_round_trip_through_the_accumulator() {
+    let mut acc = FrameAccumulator::<700>::new();
+    for len in 1..=600usize {
+        let payload: Vec<u8> = (0..len).map(|i| (i % 7) as u8).collect();
+        let mut out = [0u8; 700];
+        let f = frame::encode_payload(&payload, &mut out).unwrap().to_vec();
+        assert!(f.len() <= frame::frame_len(len), "len {len}");
+        assert!(!f[..f.len() - 1].contains(&0));
+        let mut got = None;
+        for &b in &f {
+            if let Some(fr) = acc.push(b) {
+                got = Some(format!("{fr:?}"));
+                assert_eq!(fr, Frame::Payload(&payload[..]), "len {len}");
+            }
+        }
+        assert!(got.is_some(), "len {len}");
     }
 }
 
@@ -177,7 +233,7 @@ fn call(svc: &mut Service, bytes: &[u8]) -> Response<N> {
 
 fn decode_response(f: &[u8]) -> Response<N> {
     let mut raw = f[..f.len() - 1].to_vec();
-    let n = cgpi_core::wire::cobs::decode_in_place(&mut raw).unwrap();
+    let n = cobs::decode_in_place(&mut raw).unwrap();
     let body = frame::check_crc(&raw[..n]).unwrap();
     frame::decode(body).unwrap()
 }
@@ -342,7 +398,7 @@ fn service_matches_the_core_and_refuses_bad_requests() {
     let mut raw = payload.to_vec();
     raw.extend_from_slice(&CRC.checksum(&payload).to_le_bytes());
     let mut enc = [0u8; 32];
-    let n = cgpi_core::wire::cobs::encode(&raw, &mut enc).unwrap();
+    let n = cobs::try_encode(&raw, &mut enc).unwrap();
     let mut unknown = enc[..n].to_vec();
     unknown.push(0);
     check(&mut svc, &unknown, &|r| {
@@ -752,7 +808,7 @@ fn hello_starts_a_session_and_trailing_bytes_are_refused() {
     let crc = CRC.checksum(&raw).to_le_bytes();
     raw.extend_from_slice(&crc);
     let mut enc = [0u8; 80];
-    let m = cgpi_core::wire::cobs::encode(&raw, &mut enc).unwrap();
+    let m = cobs::try_encode(&raw, &mut enc).unwrap();
     let mut frame = enc[..m].to_vec();
     frame.push(0);
     let r = call(&mut svc, &frame);

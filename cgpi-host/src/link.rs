@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use cgpi_core::wire::frame;
 use cgpi_core::wire::{
-    cobs, Info, Request, RequestBody, Response, ResponseBody, Stats, WireError, PROTOCOL_VERSION,
+    Info, Request, RequestBody, Response, ResponseBody, Stats, WireError, PROTOCOL_VERSION,
     STATE_CHUNK,
 };
 use cgpi_core::{Candidate, Config, Outcome, Scores, UpdateReport};
@@ -151,11 +151,8 @@ impl ResponseReader {
                 continue;
             }
             let mut raw = std::mem::take(&mut self.partial);
-            let decoded = cobs::decode_in_place(&mut raw)
-                .ok_or_else(|| "bad COBS in a response".to_string())
-                .and_then(|n| {
-                    frame::check_crc(&raw[..n]).map_err(|e| format!("response frame: {e:?}"))
-                })
+            let decoded = frame::decode_frame(&mut raw)
+                .map_err(|e| format!("response frame: {e:?}"))
                 .and_then(|body| {
                     frame::decode::<Response<N>>(body).map_err(|e| format!("response payload: {e}"))
                 });

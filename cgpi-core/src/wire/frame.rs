@@ -3,12 +3,12 @@
 //! Owns: encoding a message into a frame, [`FrameAccumulator`] (partial
 //! reads, resynchronisation on the next 0x00, oversize detection) and
 //! decoding a frame's payload with its CRC checked *before* the message is
-//! parsed. Must not touch: what the messages mean.
+//! parsed. Must not touch: what the messages mean, nor COBS itself, which
+//! is the `cobs` crate (Cheshire and Baker, 1999).
 
 use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
-use super::cobs;
 use super::LinkError;
 
 /// CRC-32/ISO-HDLC (the zlib / Ethernet CRC-32: poly 0x04C11DB7, reflected,
@@ -18,9 +18,11 @@ pub const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 /// Frame delimiter.
 pub const DELIMITER: u8 = 0x00;
 
-/// Bytes of a frame (with delimiter) that carries at most `payload` bytes of postcard.
+/// Bytes of a frame (with delimiter) that carries at most `payload` bytes of
+/// postcard: COBS adds one code byte per started 254-byte block of
+/// `payload ++ crc32`, then the delimiter.
 pub const fn frame_len(payload: usize) -> usize {
-    cobs::max_encoded_len(payload + 4) + 1
+    cobs::max_encoding_length(payload + 4) + 1
 }
 
 /// The largest frame a message type can produce.
@@ -35,26 +37,28 @@ pub fn encode<'o, T: Serialize>(
     scratch: &mut [u8],
     out: &'o mut [u8],
 ) -> Result<&'o [u8], LinkError> {
-    let used = postcard::to_slice(msg, scratch)
-        .map_err(|_| LinkError::Oversize)?
-        .len();
-    let crc = CRC.checksum(scratch.get(..used).ok_or(LinkError::Oversize)?);
-    scratch
-        .get_mut(used..used + 4)
-        .ok_or(LinkError::Oversize)?
-        .copy_from_slice(&crc.to_le_bytes());
-    let payload = scratch.get(..used + 4).ok_or(LinkError::Oversize)?;
-    let n = cobs::encode(payload, out).ok_or(LinkError::Oversize)?;
+    let body = postcard::to_slice(msg, scratch).map_err(|_| LinkError::Oversize)?;
+    encode_payload(body, out)
+}
+
+/// Frames an already serialised payload: `COBS(payload ++ crc32_le) ++ 0x00`
+/// into `out`; returns the frame (delimiter included).
+pub fn encode_payload<'o>(payload: &[u8], out: &'o mut [u8]) -> Result<&'o [u8], LinkError> {
+    let crc = CRC.checksum(payload).to_le_bytes();
+    let mut enc = cobs::CobsEncoder::new(out);
+    enc.push(payload).map_err(|_| LinkError::Oversize)?;
+    enc.push(&crc).map_err(|_| LinkError::Oversize)?;
+    let n = enc.finalize();
     *out.get_mut(n).ok_or(LinkError::Oversize)? = DELIMITER;
     out.get(..n + 1).ok_or(LinkError::Oversize)
 }
 
 /// Checks the CRC of a COBS-decoded frame and returns the postcard bytes.
 pub fn check_crc(decoded: &[u8]) -> Result<&[u8], LinkError> {
-    if decoded.len() < 5 {
+    let Some(split) = decoded.len().checked_sub(4).filter(|&n| n >= 1) else {
         return Err(LinkError::TooShort);
-    }
-    let (body, tail) = decoded.split_at(decoded.len() - 4);
+    };
+    let (body, tail) = decoded.split_at(split);
     let mut le = [0u8; 4];
     le.copy_from_slice(tail);
     if CRC.checksum(body) == u32::from_le_bytes(le) {
@@ -62,6 +66,13 @@ pub fn check_crc(decoded: &[u8]) -> Result<&[u8], LinkError> {
     } else {
         Err(LinkError::Crc)
     }
+}
+
+/// Decodes one received frame in place (its bytes without the delimiter):
+/// COBS, then the CRC; returns the CRC-checked postcard bytes.
+pub fn decode_frame(raw: &mut [u8]) -> Result<&[u8], LinkError> {
+    let n = cobs::decode_in_place(raw).map_err(|_| LinkError::Cobs)?;
+    check_crc(raw.get(..n).ok_or(LinkError::Cobs)?)
 }
 
 /// Decodes a CRC-checked payload into a message; bytes after the message
@@ -136,59 +147,22 @@ impl<const B: usize> FrameAccumulator<B> {
             return None;
         }
         if overflowed {
-            let n = cobs_prefix(self.buf.get_mut(..len)?);
+            // The complete COBS blocks at the start of the frame, decoded in
+            // place (`InvalidFrame` reports how many bytes it wrote).
+            let raw = self.buf.get_mut(..len)?;
+            let n = match cobs::decode_in_place_report(raw) {
+                Ok(r) => r.dst_used,
+                Err(cobs::DecodeError::InvalidFrame { decoded_bytes }) => decoded_bytes,
+                Err(_) => 0,
+            };
             return Some(Frame::Bad {
                 error: LinkError::Oversize,
                 prefix: self.buf.get(..n).unwrap_or(&[]),
             });
         }
-        match cobs::decode_in_place(self.buf.get_mut(..len)?) {
-            None => Some(Frame::Bad {
-                error: LinkError::Cobs,
-                prefix: &[],
-            }),
-            Some(n) => {
-                let decoded = self.buf.get(..n)?;
-                match check_crc(decoded) {
-                    Ok(body) => Some(Frame::Payload(body)),
-                    Err(error) => Some(Frame::Bad { error, prefix: &[] }),
-                }
-            }
+        match decode_frame(self.buf.get_mut(..len)?) {
+            Ok(body) => Some(Frame::Payload(body)),
+            Err(error) => Some(Frame::Bad { error, prefix: &[] }),
         }
     }
-}
-
-/// Decodes as much of a truncated COBS block as is complete, in place;
-/// returns the decoded length.
-fn cobs_prefix(raw: &mut [u8]) -> usize {
-    let mut read = 0usize;
-    let mut write = 0usize;
-    while let Some(&code) = raw.get(read) {
-        let code = usize::from(code);
-        if code == 0 {
-            break;
-        }
-        read += 1;
-        let mut copied = 1;
-        while copied < code {
-            match raw.get(read).copied() {
-                Some(b) if b != 0 => {
-                    if let Some(w) = raw.get_mut(write) {
-                        *w = b;
-                    }
-                    write += 1;
-                    read += 1;
-                    copied += 1;
-                }
-                _ => return write,
-            }
-        }
-        if code < 0xFF && read < raw.len() {
-            if let Some(w) = raw.get_mut(write) {
-                *w = 0;
-            }
-            write += 1;
-        }
-    }
-    write
 }

@@ -1,8 +1,8 @@
 //! The serial protocol between a host and a CGPI device (version 1).
 //!
-//! Owns: messages ([`message`]), framing ([`frame`], [`cobs`]) and the
-//! device-side service ([`service`]). Shared by the firmware and by every
-//! host client, so both sides are one definition. Must not touch: the
+//! Owns: messages ([`message`]), framing ([`frame`], with COBS from the
+//! `cobs` crate) and the device-side service ([`service`]). Shared by the
+//! firmware and by every host client, so both sides are one definition. Must not touch: the
 //! method; the service only calls the adapter's public API.
 //!
 //! # Panic contract
@@ -24,7 +24,6 @@
 //! The protocol is documented byte by byte, with a worked example, in
 //! `cgpi-core/PROTOCOL.md`; golden tests pin it.
 
-pub mod cobs;
 pub mod frame;
 pub mod message;
 pub mod service;

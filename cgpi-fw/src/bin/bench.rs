@@ -187,11 +187,8 @@ fn state_round_trip(service: &mut cgpi_fw::profile::FirmwareService) -> usize {
                 let mut raw = [0u8; cgpi_fw::profile::TX];
                 let n = resp.len().saturating_sub(1).min(raw.len());
                 raw[..n].copy_from_slice(&resp[..n]);
-                let Some(m) = cgpi_core::wire::cobs::decode_in_place(&mut raw[..n]) else {
+                let Ok(body) = frame::decode_frame(&mut raw[..n]) else {
                     board::fatal(18)
-                };
-                let Ok(body) = frame::check_crc(&raw[..m]) else {
-                    board::fatal(19)
                 };
                 let Ok(r) = frame::decode::<Response<N>>(body) else {
                     board::fatal(20)
