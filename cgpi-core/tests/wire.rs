@@ -286,7 +286,7 @@ fn service_matches_the_core_and_refuses_bad_requests() {
     assert_eq!(
         handler_error(&r),
         Some(HandlerError::UnsupportedProtocol {
-            device: 1,
+            device: PROTOCOL_VERSION,
             host: 99
         })
     );
@@ -818,4 +818,63 @@ fn hello_starts_a_session_and_trailing_bytes_are_refused() {
         ResponseBody::Error(WireError::Handler(HandlerError::Decode))
     );
     assert_eq!(svc.adapter().digest(), digest);
+}
+
+/// `Info::max_request_frame` is exactly the longest frame (delimiter
+/// included) the device reads: one byte more is `Oversize` (protocol 1
+/// reported one byte less than it accepted).
+#[test]
+fn max_request_frame_is_exactly_what_the_device_accepts() {
+    let mut svc = Service::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
+    let hello = req(
+        1,
+        RequestBody::Hello {
+            protocol: PROTOCOL_VERSION,
+        },
+    );
+    let ResponseBody::Info(info) = call(&mut svc, &hello).body else {
+        panic!("no Info")
+    };
+    let max = info.max_request_frame as usize;
+    assert_eq!(max, RX);
+    assert_eq!(info.numerics_version, cgpi_core::NUMERICS_VERSION);
+    assert_eq!(info.protocol, 2);
+    // Non-zero garbage of exactly `max` bytes with the delimiter: read (and
+    // refused as a COBS or CRC error), not Oversize; one more byte: Oversize.
+    for (len, oversize) in [(max, false), (max + 1, true)] {
+        let mut raw = vec![0x07u8; len - 1];
+        raw.push(0);
+        let r = call(&mut svc, &raw);
+        let ResponseBody::Error(WireError::Link(e)) = r.body else {
+            panic!("{len}: {r:?}")
+        };
+        assert_eq!(e == LinkError::Oversize, oversize, "{len} bytes: {e:?}");
+    }
+    // The longest real request (the largest seq, N candidates without a zero
+    // byte after the kind tags) fits and is served.
+    let logits = [1.1f32, 1.2, 1.3, 1.4, 1.6, 1.7, 1.8, 1.9];
+    let step: Vec<Candidate<F>> = logits
+        .iter()
+        .map(|&z| Candidate::movement(z, [0.3; F], [0.7; 4]))
+        .collect();
+    let longest = req(u32::MAX, RequestBody::Decide(step_vec(&step)));
+    assert!(longest.len() <= max, "{} > {max}", longest.len());
+    assert!(matches!(
+        call(&mut svc, &longest).body,
+        ResponseBody::Scores(_)
+    ));
+    // The accumulator's own edges, for a small capacity.
+    let mut acc = FrameAccumulator::<8>::new();
+    let seven: Vec<Option<String>> = [1u8; 7]
+        .iter()
+        .chain(&[0])
+        .map(|&b| acc.push(b).map(|f| format!("{f:?}")))
+        .collect();
+    assert!(seven[7].as_deref().is_some_and(|f| !f.contains("Oversize")));
+    let eight: Vec<Option<String>> = [1u8; 8]
+        .iter()
+        .chain(&[0])
+        .map(|&b| acc.push(b).map(|f| format!("{f:?}")))
+        .collect();
+    assert!(eight[8].as_deref().is_some_and(|f| f.contains("Oversize")));
 }

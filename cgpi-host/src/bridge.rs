@@ -110,6 +110,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> BridgeEngin
     fn hello(&mut self) -> Result<Info, EngineError> {
         Ok(Info {
             protocol: PROTOCOL_VERSION,
+            numerics_version: cgpi_core::NUMERICS_VERSION,
             firmware: host_version(),
             dims: Self::DIMS,
             max_request_frame: wire::request_frame_len::<N, F>() as u32,
@@ -186,6 +187,7 @@ pub struct SessionCounts {
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct JsonInfo {
     pub protocol: u16,
+    pub numerics_version: u16,
     pub firmware: [u16; 3],
     /// `[N, F, H, K, M]`.
     pub dims: [u16; 5],
@@ -199,6 +201,7 @@ impl From<&Info> for JsonInfo {
     fn from(i: &Info) -> Self {
         JsonInfo {
             protocol: i.protocol,
+            numerics_version: i.numerics_version,
             firmware: i.firmware,
             dims: i.dims,
             max_request_frame: i.max_request_frame,

@@ -79,6 +79,9 @@ pub enum LinkError {
     Device(WireError),
     /// The device speaks another protocol version.
     VersionMismatch { device: u16, host: u16 },
+    /// The device computes with another version of the numerics
+    /// (`cgpi_core::NUMERICS_VERSION`): its results would not be this host's.
+    NumericsMismatch { device: u16, host: u16 },
     /// The device was built for other capacities than this host's types.
     DimensionMismatch { device: [u16; 5], host: [u16; 2] },
     /// The device answered something that does not fit the request.
@@ -97,6 +100,10 @@ impl fmt::Display for LinkError {
             LinkError::VersionMismatch { device, host } => {
                 write!(f, "device speaks protocol version {device}, this host {host}")
             }
+            LinkError::NumericsMismatch { device, host } => write!(
+                f,
+                "device computes with numerics version {device}, this host with {host}"
+            ),
             LinkError::DimensionMismatch { device, host } => write!(
                 f,
                 "device capacities [N, F, H, K, M] = {device:?} do not match this host's N, F = {host:?}"
@@ -215,6 +222,12 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
                     return Err(LinkError::VersionMismatch {
                         device: info.protocol,
                         host: PROTOCOL_VERSION,
+                    });
+                }
+                if info.numerics_version != cgpi_core::NUMERICS_VERSION {
+                    return Err(LinkError::NumericsMismatch {
+                        device: info.numerics_version,
+                        host: cgpi_core::NUMERICS_VERSION,
                     });
                 }
                 if usize::from(info.dims[0]) != N || usize::from(info.dims[1]) != F {

@@ -622,7 +622,7 @@ fn info(device: PathBuf, baud: u32, json: bool) -> Result<()> {
     let stats = link.stats()?;
     if json {
         let v = serde_json::json!({
-            "protocol": info.protocol, "firmware": info.firmware, "dims": info.dims,
+            "protocol": info.protocol, "numerics_version": info.numerics_version, "firmware": info.firmware, "dims": info.dims,
             "max_request_frame": info.max_request_frame, "max_response_frame": info.max_response_frame,
             "config_digest": format!("{:016x}", info.config_digest), "state_digest": format!("{:016x}", info.state_digest),
             "stats": {
@@ -634,8 +634,8 @@ fn info(device: PathBuf, baud: u32, json: bool) -> Result<()> {
         println!("{v}");
     } else {
         println!(
-            "{port}: CGPI device, protocol {}, firmware {:?}",
-            info.protocol, info.firmware
+            "{port}: CGPI device, protocol {}, numerics {}, firmware {:?}",
+            info.protocol, info.numerics_version, info.firmware
         );
         println!(
             "dims [N, F, H, K, M] = {:?}; frames up to {} B in, {} B out",

@@ -405,7 +405,14 @@ fn virtual_session_matches_the_core_bit_for_bit_and_logs_a_replayable_session() 
     let hello = session.ok(&json!({"op": "hello", "id": 1}));
     assert_eq!(hello["device"], json!("virtual"));
     assert_eq!(hello["info"]["dims"], json!([8, 8, 8, 4, 32]));
-    assert_eq!(hello["info"]["protocol"], json!(1));
+    assert_eq!(
+        hello["info"]["protocol"],
+        json!(cgpi_core::wire::PROTOCOL_VERSION)
+    );
+    assert_eq!(
+        hello["info"]["numerics_version"],
+        json!(cgpi_core::NUMERICS_VERSION)
+    );
     assert_eq!(
         hello["info"]["config_digest"],
         json!(digest_hex(cgpi_core::state::fnv1a(&config)))

@@ -304,7 +304,14 @@ fn logs_cross_between_the_firmware_and_the_host() {
     assert_eq!(info["dims"], serde_json::json!([8, 8, 8, 4, 32]));
     assert_eq!(info["stats"]["observations"], 150);
     let o = cgpi(&["info", "--device", &qemu.pty]);
-    assert!(text(&o).contains("CGPI device, protocol 1"), "{}", text(&o));
+    assert!(
+        text(&o).contains(&format!(
+            "CGPI device, protocol {}",
+            cgpi_core::wire::PROTOCOL_VERSION
+        )),
+        "{}",
+        text(&o)
+    );
     drop(qemu);
     let o = cgpi(&["replay", on_device.to_str().unwrap(), "--check"]);
     assert!(o.status.success(), "{}", text(&o));

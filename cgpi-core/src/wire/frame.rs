@@ -98,7 +98,9 @@ pub enum Frame<'a> {
     Bad { error: LinkError, prefix: &'a [u8] },
 }
 
-/// Collects serial bytes into frames of at most `B` encoded bytes.
+/// Collects serial bytes into frames of at most `B` bytes, the delimiter
+/// included (the unit of [`max_frame_len`] and `Info::max_request_frame`):
+/// `B - 1` encoded bytes are kept, one more makes the frame `Oversize`.
 ///
 /// Feed it any chunking of the byte stream. Empty frames (two delimiters in
 /// a row) are skipped, so a sender may start with a 0x00 to resynchronise.
@@ -133,7 +135,13 @@ impl<const B: usize> FrameAccumulator<B> {
     /// Takes one byte; returns a frame when `byte` completes one.
     pub fn push(&mut self, byte: u8) -> Option<Frame<'_>> {
         if byte != DELIMITER {
-            if let Some(slot) = self.buf.get_mut(self.len) {
+            // Room for the delimiter: at most `B - 1` bytes before it.
+            let slot = if self.len + 1 < B {
+                self.buf.get_mut(self.len)
+            } else {
+                None
+            };
+            if let Some(slot) = slot {
                 *slot = byte;
                 self.len += 1;
             } else {

@@ -1,4 +1,4 @@
-//! The request and response messages of protocol version 1.
+//! The request and response messages of protocol version 2.
 //!
 //! Owns: the message types and error codes shared by the device service and
 //! every host client. Must not touch: behaviour; the service decides what a
@@ -15,7 +15,10 @@ use crate::state::StateError;
 use crate::step::{Candidate, DecideError, ObserveError, Outcome};
 
 /// Version of this protocol; `Hello` must carry it.
-pub const PROTOCOL_VERSION: u16 = 1;
+///
+/// 2: `Info` carries `numerics_version`; `max_request_frame` is exactly the
+/// longest frame accepted; no answer to an unverified frame names a `seq`.
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// State bytes carried by one `GetState` / `PutState` frame.
 pub const STATE_CHUNK: usize = 192;
@@ -104,11 +107,15 @@ pub enum ResponseBody<const N: usize> {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub struct Info {
     pub protocol: u16,
+    /// `cgpi_core::NUMERICS_VERSION`: the version of the arithmetic (state
+    /// blobs and step logs of another version are refused).
+    pub numerics_version: u16,
     /// Firmware version, `[major, minor, patch]`.
     pub firmware: [u16; 3],
     /// `[N, F, H, K, M]`.
     pub dims: [u16; 5],
-    /// Longest request frame the device accepts (delimiter included).
+    /// Longest request frame the device accepts, delimiter included: a frame
+    /// of this many bytes is read, one byte more is `Oversize`.
     pub max_request_frame: u32,
     /// Longest response frame it sends.
     pub max_response_frame: u32,

@@ -307,6 +307,7 @@ impl<
     fn info(&self) -> Info {
         Info {
             protocol: PROTOCOL_VERSION,
+            numerics_version: crate::NUMERICS_VERSION,
             firmware: self.firmware,
             dims: Adapter::<N, F, H, M>::DIMS,
             max_request_frame: self.max_request_frame,
