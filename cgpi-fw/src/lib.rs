@@ -67,8 +67,24 @@ pub fn boot_service(config: cgpi_core::Config) -> &'static mut profile::Firmware
 /// The panic handler never returns silently: it reports and exits (QEMU)
 /// or resets (hardware). No code path in `cgpi-core` panics; this is the
 /// last line of defence.
+#[cfg(not(feature = "panic-never"))]
 #[panic_handler]
 fn panic(info: &core::panic::PanicInfo) -> ! {
     board::log(format_args!("cgpi-fw: panic: {info}\n"));
     board::fatal(101)
+}
+
+/// With the `panic-never` feature the panic handler calls a symbol that no
+/// object defines: the firmware links only if the optimiser removed every
+/// call to it, i.e. no panic path is left (`.ci/test.sh` builds both boards
+/// this way). The linker names the symbol in its error.
+#[cfg(feature = "panic-never")]
+#[panic_handler]
+fn panic(_info: &core::panic::PanicInfo) -> ! {
+    extern "Rust" {
+        #[link_name = "cgpi_fw_panic_never: a panic path survived optimisation"]
+        fn panic_path_survived() -> !;
+    }
+    // SAFETY: never executed: a build that still calls this does not link.
+    unsafe { panic_path_survived() }
 }

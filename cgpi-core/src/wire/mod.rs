@@ -1,4 +1,4 @@
-//! The serial protocol between a host and a CGPI device (version 1).
+//! The serial protocol between a host and a CGPI device (version 2).
 //!
 //! Owns: messages ([`message`]), framing ([`frame`], with COBS from the
 //! `cobs` crate) and the device-side service ([`service`]). Shared by the
