@@ -117,9 +117,65 @@ fn every_golden_frame_carries_an_independently_checked_crc() {
     ];
     for f in msgs {
         let mut raw = f[..f.len() - 1].to_vec();
-        let n = cgpi_core::wire::cobs::decode_in_place(&mut raw).unwrap();
+        let n = cobs::decode_in_place(&mut raw).unwrap();
         let (body, crc) = raw[..n].split_at(n - 4);
         assert_eq!(crc32_bitwise(body).to_le_bytes(), crc);
+    }
+}
+
+/// The `cobs` crate (which replaced a hand-written module) against the
+/// examples of the COBS paper / Wikipedia, and the 254-byte block boundary.
+#[test]
+fn cobs_crate_reproduces_the_published_examples() {
+    let examples: [(&[u8], &[u8]); 6] = [
+        (&[0x00], &[0x01, 0x01]),
+        (&[0x00, 0x00], &[0x01, 0x01, 0x01]),
+        (&[0x00, 0x11, 0x00], &[0x01, 0x02, 0x11, 0x01]),
+        (&[0x11, 0x22, 0x00, 0x33], &[0x03, 0x11, 0x22, 0x02, 0x33]),
+        (&[0x11, 0x22, 0x33, 0x44], &[0x05, 0x11, 0x22, 0x33, 0x44]),
+        (&[0x11, 0x00, 0x00, 0x00], &[0x02, 0x11, 0x01, 0x01, 0x01]),
+    ];
+    for (src, want) in examples {
+        let mut enc = [0u8; 16];
+        let n = cobs::try_encode(src, &mut enc).unwrap();
+        assert_eq!(&enc[..n], want);
+        let m = cobs::decode_in_place(&mut enc[..n]).unwrap();
+        assert_eq!(&enc[..m], src);
+    }
+    // 254 non-zero bytes: one full block `ff ..254..`, no trailing code
+    // (the paper's encoder may add `01`; both decode to the same bytes).
+    let ones = [1u8; 254];
+    let mut enc = [0u8; 300];
+    let n = cobs::try_encode(&ones, &mut enc).unwrap();
+    assert_eq!(n, 255);
+    assert_eq!(enc[0], 0xFF);
+    let mut with_code = enc[..n].to_vec();
+    with_code.push(0x01);
+    let m = cobs::decode_in_place(&mut with_code).unwrap();
+    assert_eq!(&with_code[..m], &ones[..]);
+    // Not COBS: a code pointing past the end.
+    assert!(cobs::decode_in_place(&mut [0x05, 0x11]).is_err());
+}
+
+/// Frames whose `payload ++ crc` is a multiple of 254 bytes (the block
+/// boundary), through the accumulator: every length from 1 to 600.
+#[test]
+fn frames_of_every_length_round_trip_through_the_accumulator() {
+    let mut acc = FrameAccumulator::<700>::new();
+    for len in 1..=600usize {
+        let payload: Vec<u8> = (0..len).map(|i| (i % 7) as u8).collect();
+        let mut out = [0u8; 700];
+        let f = frame::encode_payload(&payload, &mut out).unwrap().to_vec();
+        assert!(f.len() <= frame::frame_len(len), "len {len}");
+        assert!(!f[..f.len() - 1].contains(&0));
+        let mut got = None;
+        for &b in &f {
+            if let Some(fr) = acc.push(b) {
+                got = Some(format!("{fr:?}"));
+                assert_eq!(fr, Frame::Payload(&payload[..]), "len {len}");
+            }
+        }
+        assert!(got.is_some(), "len {len}");
     }
 }
 
@@ -177,7 +233,7 @@ fn call(svc: &mut Service, bytes: &[u8]) -> Response<N> {
 
 fn decode_response(f: &[u8]) -> Response<N> {
     let mut raw = f[..f.len() - 1].to_vec();
-    let n = cgpi_core::wire::cobs::decode_in_place(&mut raw).unwrap();
+    let n = cobs::decode_in_place(&mut raw).unwrap();
     let body = frame::check_crc(&raw[..n]).unwrap();
     frame::decode(body).unwrap()
 }
@@ -230,7 +286,7 @@ fn service_matches_the_core_and_refuses_bad_requests() {
     assert_eq!(
         handler_error(&r),
         Some(HandlerError::UnsupportedProtocol {
-            device: 1,
+            device: PROTOCOL_VERSION,
             host: 99
         })
     );
@@ -322,7 +378,10 @@ fn service_matches_the_core_and_refuses_bad_requests() {
         &req(next(), RequestBody::Decide(heapless::Vec::new())),
         &|r| handler_error(r) == Some(HandlerError::Decide(DecideError::NoCandidates)),
     );
-    // Too many candidates: encoded with a wider message type.
+    // Too many candidates, encoded with a wider message type: longer than
+    // any request frame, so it is refused at the link layer (`Oversize`),
+    // and with `seq: None`, since no CRC verified the bytes that would name
+    // it (the candidate count is not read from an unverified prefix).
     let many: Vec<Candidate<F>> = (0..N + 1)
         .map(|_| Candidate::movement(0.0, [0.0; F], [0.0; 4]))
         .collect();
@@ -330,19 +389,16 @@ fn service_matches_the_core_and_refuses_bad_requests() {
         seq: next(),
         body: RequestBody::Decide(heapless::Vec::from_slice(&many).unwrap()),
     });
+    assert!(wide.len() > RX);
     check(&mut svc, &wide, &|r| {
-        handler_error(r)
-            == Some(HandlerError::Decide(DecideError::TooManyCandidates {
-                given: 9,
-                capacity: 8,
-            }))
+        r.seq.is_none() && r.body == ResponseBody::Error(WireError::Link(LinkError::Oversize))
     });
     // Unknown tag: a valid frame whose payload is seq 5, tag 42.
     let payload = [0x05u8, 0x2A];
     let mut raw = payload.to_vec();
     raw.extend_from_slice(&CRC.checksum(&payload).to_le_bytes());
     let mut enc = [0u8; 32];
-    let n = cgpi_core::wire::cobs::encode(&raw, &mut enc).unwrap();
+    let n = cobs::try_encode(&raw, &mut enc).unwrap();
     let mut unknown = enc[..n].to_vec();
     unknown.push(0);
     check(&mut svc, &unknown, &|r| {
@@ -410,7 +466,8 @@ fn service_matches_the_core_and_refuses_bad_requests() {
         panic!()
     };
     assert!(st.frames_bad >= 4 && st.duplicates == 200, "{st:?}");
-    assert!(st.errors[ErrorKind::Decide as usize] >= 5);
+    assert!(st.errors[ErrorKind::Decide as usize] >= 4);
+    assert!(st.errors[ErrorKind::Oversize as usize] >= 2);
     assert!(st.errors[ErrorKind::WrongPhase as usize] == 1);
     assert!(st.errors[ErrorKind::UnknownMessage as usize] == 1);
     assert!(errors >= 7);
@@ -595,6 +652,8 @@ mod fuzz {
             for f in &frames {
                 let r = decode_response(f);
                 prop_assert!(matches!(r.body, ResponseBody::Error(_)), "{:?}", r);
+                // No CRC verified these bytes, so no answer names a seq.
+                prop_assert_eq!(r.seq, None, "{:?}", r);
             }
             prop_assert_eq!(svc.adapter().digest(), before);
             // And it still serves: a delimiter ends any half frame (which may
@@ -629,9 +688,76 @@ mod fuzz {
             for f in &frames {
                 let r = decode_response(f);
                 prop_assert!(matches!(r.body, ResponseBody::Error(_)), "{:?}", r);
+                prop_assert_eq!(r.seq, None, "{:?}", r);
             }
             prop_assert_eq!(svc.adapter().digest(), before);
         }
+    }
+}
+
+/// Issue 9, item 1: a lost delimiter merges a valid `Decide` with its retry
+/// into one oversize frame, and a dropped byte turns the next COBS code into
+/// the "candidate count". No CRC has checked those bytes, so the answer must
+/// not carry the request's `seq` (the host would take it as final and report
+/// a valid decision as refused). It is `seq: None`, the host retries with the
+/// same `seq`, and the decision is applied exactly once.
+#[test]
+fn merged_or_damaged_frames_never_answer_with_a_seq() {
+    // Eight candidates whose bytes are all non-zero except the kind tag
+    // (0 = Move): after the count, the COBS code is the distance to the next
+    // zero, far more than N.
+    let logits = [1.1f32, 1.2, 1.3, 1.4, 1.6, 1.7, 1.8, 1.9];
+    let step: Vec<Candidate<F>> = logits
+        .iter()
+        .map(|&z| Candidate::movement(z, [0.3; F], [0.7; 4]))
+        .collect();
+    let seq = 41;
+    let good = req(seq, RequestBody::Decide(step_vec(&step)));
+    // payload = seq (1 byte), tag 3, count 8, kind 0 ...: the first COBS
+    // block is `04 29 03 08`, then the code of the first candidate's block.
+    assert_eq!(&good[..4], &[0x04, 0x29, 0x03, 0x08]);
+    assert!(usize::from(good[4]) > N, "code {:#x}", good[4]);
+
+    let mut reference = Adapter::<N, F, H, M>::new(Config::default()).unwrap();
+    let want = reference.decide(&step).unwrap();
+
+    // (a) the frame, its delimiter lost, merged with its retry;
+    // (b) the same with the count byte dropped from the first copy (the
+    //     prefix then reads as `seq 41, Decide, count = next code > N`);
+    // (c) a dropped count byte alone (no merge: a COBS/CRC error).
+    let without_delimiter = &good[..good.len() - 1];
+    let mut dropped = without_delimiter.to_vec();
+    dropped.remove(3);
+    let cases: [(&str, Vec<u8>); 3] = [
+        (
+            "merged with its retry",
+            [without_delimiter, &good[..]].concat(),
+        ),
+        (
+            "dropped byte, merged with its retry",
+            [&dropped[..], &good[..]].concat(),
+        ),
+        ("dropped byte", [&dropped[..], &[0u8][..]].concat()),
+    ];
+    for (name, bytes) in cases {
+        let mut svc = Service::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
+        let before = svc.adapter().digest();
+        let r = call(&mut svc, &bytes);
+        assert_eq!(r.seq, None, "{name}: {r:?}");
+        assert!(
+            matches!(r.body, ResponseBody::Error(WireError::Link(_))),
+            "{name}: {r:?}"
+        );
+        assert_eq!(svc.adapter().digest(), before, "{name}: state changed");
+        // The host retries with the same seq: the decision is applied once.
+        let r = call(&mut svc, &good);
+        assert_eq!(r.seq, Some(seq), "{name}");
+        assert_eq!(r.body, ResponseBody::Scores(want.clone()), "{name}");
+        let digest = svc.adapter().digest();
+        let r = call(&mut svc, &good);
+        assert_eq!(r.body, ResponseBody::Scores(want.clone()), "{name}: cache");
+        assert_eq!(svc.adapter().digest(), digest, "{name}: applied twice");
+        assert_eq!(svc.adapter().counters().decisions, 1, "{name}");
     }
 }
 
@@ -682,7 +808,7 @@ fn hello_starts_a_session_and_trailing_bytes_are_refused() {
     let crc = CRC.checksum(&raw).to_le_bytes();
     raw.extend_from_slice(&crc);
     let mut enc = [0u8; 80];
-    let m = cgpi_core::wire::cobs::encode(&raw, &mut enc).unwrap();
+    let m = cobs::try_encode(&raw, &mut enc).unwrap();
     let mut frame = enc[..m].to_vec();
     frame.push(0);
     let r = call(&mut svc, &frame);
@@ -692,4 +818,63 @@ fn hello_starts_a_session_and_trailing_bytes_are_refused() {
         ResponseBody::Error(WireError::Handler(HandlerError::Decode))
     );
     assert_eq!(svc.adapter().digest(), digest);
+}
+
+/// `Info::max_request_frame` is exactly the longest frame (delimiter
+/// included) the device reads: one byte more is `Oversize` (protocol 1
+/// reported one byte less than it accepted).
+#[test]
+fn max_request_frame_is_exactly_what_the_device_accepts() {
+    let mut svc = Service::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
+    let hello = req(
+        1,
+        RequestBody::Hello {
+            protocol: PROTOCOL_VERSION,
+        },
+    );
+    let ResponseBody::Info(info) = call(&mut svc, &hello).body else {
+        panic!("no Info")
+    };
+    let max = info.max_request_frame as usize;
+    assert_eq!(max, RX);
+    assert_eq!(info.numerics_version, cgpi_core::NUMERICS_VERSION);
+    assert_eq!(info.protocol, 2);
+    // Non-zero garbage of exactly `max` bytes with the delimiter: read (and
+    // refused as a COBS or CRC error), not Oversize; one more byte: Oversize.
+    for (len, oversize) in [(max, false), (max + 1, true)] {
+        let mut raw = vec![0x07u8; len - 1];
+        raw.push(0);
+        let r = call(&mut svc, &raw);
+        let ResponseBody::Error(WireError::Link(e)) = r.body else {
+            panic!("{len}: {r:?}")
+        };
+        assert_eq!(e == LinkError::Oversize, oversize, "{len} bytes: {e:?}");
+    }
+    // The longest real request (the largest seq, N candidates without a zero
+    // byte after the kind tags) fits and is served.
+    let logits = [1.1f32, 1.2, 1.3, 1.4, 1.6, 1.7, 1.8, 1.9];
+    let step: Vec<Candidate<F>> = logits
+        .iter()
+        .map(|&z| Candidate::movement(z, [0.3; F], [0.7; 4]))
+        .collect();
+    let longest = req(u32::MAX, RequestBody::Decide(step_vec(&step)));
+    assert!(longest.len() <= max, "{} > {max}", longest.len());
+    assert!(matches!(
+        call(&mut svc, &longest).body,
+        ResponseBody::Scores(_)
+    ));
+    // The accumulator's own edges, for a small capacity.
+    let mut acc = FrameAccumulator::<8>::new();
+    let seven: Vec<Option<String>> = [1u8; 7]
+        .iter()
+        .chain(&[0])
+        .map(|&b| acc.push(b).map(|f| format!("{f:?}")))
+        .collect();
+    assert!(seven[7].as_deref().is_some_and(|f| !f.contains("Oversize")));
+    let eight: Vec<Option<String>> = [1u8; 8]
+        .iter()
+        .chain(&[0])
+        .map(|&b| acc.push(b).map(|f| format!("{f:?}")))
+        .collect();
+    assert!(eight[8].as_deref().is_some_and(|f| f.contains("Oversize")));
 }
