@@ -24,7 +24,10 @@ step "no_std build of cgpi-core for thumbv7em-none-eabihf"
 bash .ci/fw-build.sh core --release >/dev/null
 
 step "firmware for the Nucleo-F446RE board (compile and link)"
-bash .ci/fw-build.sh fw --release --no-default-features --features board-nucleo-f446re --bin cgpi-fw >/dev/null
+nucdir=$(bash .ci/fw-build.sh fw --release --no-default-features --features board-nucleo-f446re --bin cgpi-fw | tail -n 1)
+# Kept aside: the QEMU-board build below writes the same path. The reset
+# test runs this image on QEMU's netduinoplus2 (tests/src/board.rs).
+cp "$nucdir/release/cgpi-fw" "$nucdir/release/cgpi-fw-nucleo"
 
 step "firmware for the QEMU board"
 fwdir=$(bash .ci/fw-build.sh fw --release | tail -n 1)

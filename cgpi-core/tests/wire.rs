@@ -186,6 +186,23 @@ fn req(seq: u32, body: RequestBody<N, F>) -> Vec<u8> {
     encode(&Request { seq, body })
 }
 
+/// `Hello` with `seq`: the session every other request needs.
+fn open_session(svc: &mut Service, seq: u32) -> Info {
+    let r = call(
+        svc,
+        &req(
+            seq,
+            RequestBody::Hello {
+                protocol: PROTOCOL_VERSION,
+            },
+        ),
+    );
+    match r.body {
+        ResponseBody::Info(info) => info,
+        other => panic!("{other:?}"),
+    }
+}
+
 fn step_vec(c: &[Candidate<F>]) -> heapless::Vec<Candidate<F>, N> {
     heapless::Vec::from_slice(c).unwrap()
 }
@@ -432,6 +449,7 @@ fn state_transfer_round_trips_in_chunks() {
             .unwrap();
     }
     let mut device = Service::new(src.clone(), [0, 1, 0]);
+    open_session(&mut device, 10);
     // GetState in chunks reassembles the exact blob.
     let mut blob = Vec::new();
     let mut seq = 10;
@@ -480,6 +498,7 @@ fn state_transfer_round_trips_in_chunks() {
 
     // PutState into a fresh device imports it.
     let mut other = Service::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
+    open_session(&mut other, 1);
     let before = other.adapter().digest();
     let total = blob.len() as u32;
     // Out of order first: refused, nothing changes.
@@ -638,6 +657,7 @@ mod fuzz {
 #[test]
 fn hello_starts_a_session_and_trailing_bytes_are_refused() {
     let mut svc = Service::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
+    open_session(&mut svc, 5);
     // A previous session's last request had seq 1 ...
     assert_eq!(
         call(&mut svc, &req(1, RequestBody::BeginEpisode)).body,
@@ -692,4 +712,62 @@ fn hello_starts_a_session_and_trailing_bytes_are_refused() {
         ResponseBody::Error(WireError::Handler(HandlerError::Decode))
     );
     assert_eq!(svc.adapter().digest(), digest);
+}
+
+/// A device that has booted (a fresh service) answers every request but
+/// `Hello` with `NoSession`, carrying the request's `seq`, applies nothing
+/// and caches nothing; `Hello` opens the session and reports the boot
+/// identifier. This is how a host detects a reboot on its next exchange,
+/// whatever it was: the request it retried after a lost answer included.
+#[test]
+fn a_rebooted_device_refuses_everything_but_hello_with_no_session() {
+    let mut svc = Service::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
+    svc.set_boot(3);
+    let digest = svc.adapter().digest();
+    let mut rng = Rng::new(11);
+    let step = random_step::<N, F>(&mut rng, 0.2);
+    let requests: Vec<RequestBody<N, F>> = vec![
+        RequestBody::Configure(Config::default()),
+        RequestBody::BeginEpisode,
+        RequestBody::Decide(step_vec(&step)),
+        RequestBody::Observe(Outcome::stopped(0)),
+        RequestBody::GetState { offset: 0 },
+        RequestBody::PutState {
+            offset: 0,
+            total: 1,
+            chunk: heapless::Vec::from_slice(&[0]).unwrap(),
+        },
+        RequestBody::Reset,
+        RequestBody::Stats,
+    ];
+    for (i, body) in requests.iter().enumerate() {
+        // Twice with one seq: a retry is refused again, not answered from a cache.
+        for _ in 0..2 {
+            let r = call(&mut svc, &req(100 + i as u32, body.clone()));
+            assert_eq!(r.seq, Some(100 + i as u32));
+            assert_eq!(handler_error(&r), Some(HandlerError::NoSession), "{body:?}");
+        }
+    }
+    assert_eq!(svc.adapter().digest(), digest);
+    assert_eq!(svc.adapter().counters().decisions, 0);
+    assert_eq!(
+        svc.stats().errors[ErrorKind::NoSession as usize],
+        2 * requests.len() as u32
+    );
+    // A Hello of another protocol opens no session.
+    let r = call(&mut svc, &req(1, RequestBody::Hello { protocol: 99 }));
+    assert!(matches!(
+        handler_error(&r),
+        Some(HandlerError::UnsupportedProtocol { .. })
+    ));
+    assert_eq!(
+        handler_error(&call(&mut svc, &req(2, RequestBody::Stats))),
+        Some(HandlerError::NoSession)
+    );
+    let info = open_session(&mut svc, 3);
+    assert_eq!(info.boot, 3);
+    assert!(matches!(
+        call(&mut svc, &req(4, RequestBody::Stats)).body,
+        ResponseBody::Stats(_)
+    ));
 }

@@ -9,6 +9,8 @@
 //!   monotonic tick counter, logging and fatal exits.
 //! * [`profile`]: the adapter dimensions and the buffer sizes the service
 //!   needs, computed from the message types at compile time.
+//! * [`boot`]: the boot counter reported in `Info::boot`, kept in RAM that
+//!   a warm reset does not clear.
 //! * [`stack`]: stack painting, to measure the stack high-water mark.
 //! * [`stream`]: a deterministic synthetic step stream for benchmarks, the
 //!   same source file the host tests use to reproduce the device's results.
@@ -23,6 +25,7 @@
 #![no_std]
 
 pub mod board;
+pub mod boot;
 pub mod stack;
 pub mod stream;
 
@@ -59,7 +62,10 @@ pub fn boot_service(config: cgpi_core::Config) -> &'static mut profile::Firmware
     };
     let service = cortex_m::singleton!(: profile::FirmwareService = profile::FirmwareService::new(adapter, FIRMWARE_VERSION));
     match service {
-        Some(s) => s,
+        Some(s) => {
+            s.set_boot(boot::count());
+            s
+        }
         None => board::fatal(5),
     }
 }

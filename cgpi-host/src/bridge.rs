@@ -19,8 +19,8 @@
 //! match the log.
 
 use std::fmt;
-use std::fs::File;
-use std::io::{self, BufRead, BufWriter, Write};
+use std::fs::{File, OpenOptions};
+use std::io::{self, BufRead, BufWriter, Seek, SeekFrom, Write};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -32,7 +32,7 @@ use serde_json::{Map, Value};
 use crate::engine::{to_core, Engine, EngineError, Recorder};
 use crate::json::{self, JsonCandidate, JsonOracle, JsonReport, JsonScores};
 use crate::link::{InProcess, Link, LinkError, LinkOptions, SerialTransport, Transport};
-use crate::steplog::{LogCandidate, LogScores, Oracle};
+use crate::steplog::{LogCandidate, LogScores, Oracle, StepLog};
 
 /// Candidates per step of the firmware profile the bridge serves.
 pub const N: usize = 8;
@@ -82,12 +82,21 @@ pub struct BridgeOptions {
     pub log: Option<PathBuf>,
     /// Configuration sent to the device before the session (default: the core's default).
     pub config: Option<cgpi_core::Config>,
+    /// Checkpoint the device state every this many steps (0: never after
+    /// the log header's initial state).
+    pub checkpoint_every: u32,
+    /// Continue this step log: the device is brought to the log's last
+    /// state before new steps are accepted, and new steps are appended.
+    pub resume: Option<PathBuf>,
 }
 
 /// What the bridge needs of an engine beyond [`Engine`]: the device's
 /// `Info` and counters.
 pub trait BridgeEngine<const N: usize, const F: usize>: Engine<N, F> {
-    /// The device's `Info` (a fresh handshake for a link).
+    /// The device's `Info` with the current state digest. For a link, the
+    /// `Info` of the last handshake with a digest read now: a `Hello` in the
+    /// middle of a session would open a new session on a rebooted device
+    /// and hide the reboot.
     fn hello(&mut self) -> Result<Info, EngineError>;
     /// The device's counters.
     fn stats(&mut self) -> Result<Stats, EngineError>;
@@ -95,7 +104,13 @@ pub trait BridgeEngine<const N: usize, const F: usize>: Engine<N, F> {
 
 impl<T: Transport, const N: usize, const F: usize> BridgeEngine<N, F> for Link<T, N, F> {
     fn hello(&mut self) -> Result<Info, EngineError> {
-        Ok(Link::hello(self)?)
+        let digest = self.state_digest()?;
+        let mut info = match Link::info(self) {
+            Some(info) => *info,
+            None => Link::hello(self)?,
+        };
+        info.state_digest = digest;
+        Ok(info)
     }
     fn stats(&mut self) -> Result<Stats, EngineError> {
         Ok(Link::stats(self)?)
@@ -116,6 +131,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> BridgeEngin
             max_response_frame: wire::response_frame_len::<N>() as u32,
             config_digest: cgpi_core::state::fnv1a(Adapter::config(self)),
             state_digest: Adapter::digest(self),
+            boot: 0,
         })
     }
     fn stats(&mut self) -> Result<Stats, EngineError> {
@@ -193,6 +209,8 @@ pub struct JsonInfo {
     pub max_response_frame: u32,
     pub config_digest: String,
     pub state_digest: String,
+    /// The device's boot counter (see PROTOCOL.md, "Boot identifier and recovery").
+    pub boot: u32,
 }
 
 impl From<&Info> for JsonInfo {
@@ -205,6 +223,7 @@ impl From<&Info> for JsonInfo {
             max_response_frame: i.max_response_frame,
             config_digest: digest_hex(i.config_digest),
             state_digest: digest_hex(i.state_digest),
+            boot: i.boot,
         }
     }
 }
@@ -440,12 +459,10 @@ struct Response<'a> {
 
 /// One bridge session: an engine, its step log, and the request rules.
 pub struct Session<E, W: Write, const N: usize, const F: usize> {
+    /// Where the device is (pending decision, begun episode, checkpoint):
+    /// the one source of truth, which also brings a rebooted device back.
     recorder: Recorder<E, W>,
     device: String,
-    /// A decision waits for its observe.
-    pending: bool,
-    /// An episode was begun and no step has been recorded since.
-    fresh_episode: bool,
     counts: SessionCounts,
 }
 
@@ -455,13 +472,32 @@ impl<E: BridgeEngine<N, F>, W: Write, const N: usize, const F: usize> Session<E,
     /// names the engine in `hello` answers and in the log's writer field.
     pub fn new(engine: E, log: Option<W>, device: &str) -> Result<Self, EngineError> {
         let writer = format!("cgpi-host {} bridge ({device})", env!("CARGO_PKG_VERSION"));
-        Ok(Session {
-            recorder: Recorder::new::<N, F>(engine, log, &writer)?,
+        Ok(Self::with_recorder(
+            Recorder::new::<N, F>(engine, log, &writer)?,
+            device,
+        ))
+    }
+
+    /// A session around a recorder (e.g. one from [`Recorder::resume`]).
+    pub fn with_recorder(recorder: Recorder<E, W>, device: &str) -> Self {
+        Session {
+            counts: SessionCounts {
+                steps: recorder.steps(),
+                ..SessionCounts::default()
+            },
+            recorder,
             device: device.to_string(),
-            pending: false,
-            fresh_episode: false,
-            counts: SessionCounts::default(),
-        })
+        }
+    }
+
+    /// The engine back, when the session ends.
+    pub fn into_engine(self) -> E {
+        self.recorder.engine
+    }
+
+    /// The recorder (checkpoint interval, recoveries).
+    pub fn recorder_mut(&mut self) -> &mut Recorder<E, W> {
+        &mut self.recorder
     }
 
     /// The engine.
@@ -476,7 +512,7 @@ impl<E: BridgeEngine<N, F>, W: Write, const N: usize, const F: usize> Session<E,
 
     /// True while a decision waits for its observe.
     pub fn pending(&self) -> bool {
-        self.pending
+        self.recorder.pending()
     }
 
     /// Answers one line (without its newline; surrounding whitespace is ignored).
@@ -513,7 +549,7 @@ impl<E: BridgeEngine<N, F>, W: Write, const N: usize, const F: usize> Session<E,
     fn handle(&mut self, request: Request) -> Result<Body, Failure> {
         match request {
             Request::Hello => {
-                let info = self.recorder.engine.hello()?;
+                let info = self.recorder.call::<_, N, F>(|e| e.hello())?;
                 Ok(Body::Hello {
                     bridge: format!("cgpi-host {}", env!("CARGO_PKG_VERSION")),
                     device: self.device.clone(),
@@ -521,24 +557,23 @@ impl<E: BridgeEngine<N, F>, W: Write, const N: usize, const F: usize> Session<E,
                 })
             }
             Request::BeginEpisode => {
-                if self.pending {
+                if self.recorder.pending() {
                     return Err(Failure::new(
                         "sequence",
                         "a decision is waiting for its observe: send observe before begin_episode",
                     ));
                 }
-                if self.fresh_episode {
+                if self.recorder.episode_begun() {
                     // Nothing happened since the last one: not forwarded, so the
                     // device stays exactly where a replay of the log puts it.
                     return Ok(Body::Begun { repeated: true });
                 }
                 self.recorder.begin_episode::<N, F>()?;
-                self.fresh_episode = true;
                 self.counts.episodes += 1;
                 Ok(Body::Begun { repeated: false })
             }
             Request::Decide(d) => {
-                if self.pending {
+                if self.recorder.pending() {
                     return Err(Failure::new(
                         "sequence",
                         "the previous decision has not been observed: send observe first (a step is one decide and one observe)",
@@ -548,13 +583,12 @@ impl<E: BridgeEngine<N, F>, W: Write, const N: usize, const F: usize> Session<E,
                     d.candidates.iter().map(LogCandidate::from).collect();
                 let candidates = to_core::<F>(&logged)?;
                 let scores = self.recorder.decide::<N, F>(&candidates)?;
-                self.pending = true;
                 Ok(Body::Scores {
                     scores: JsonScores::from(&LogScores::from_core(&scores)),
                 })
             }
             Request::Observe(o) => {
-                if !self.pending {
+                if !self.recorder.pending() {
                     return Err(Failure::new(
                         "sequence",
                         "observe without a pending decision: send decide first",
@@ -572,8 +606,6 @@ impl<E: BridgeEngine<N, F>, W: Write, const N: usize, const F: usize> Session<E,
                 // A refused observe must not leave its oracle to the next step.
                 self.recorder.oracle = None;
                 let report = result?;
-                self.pending = false;
-                self.fresh_episode = false;
                 let step = self.counts.steps;
                 self.counts.steps += 1;
                 Ok(Body::Report {
@@ -582,10 +614,10 @@ impl<E: BridgeEngine<N, F>, W: Write, const N: usize, const F: usize> Session<E,
                 })
             }
             Request::Digest => Ok(Body::Digest {
-                digest: digest_hex(self.recorder.engine.digest()?),
+                digest: digest_hex(self.recorder.call::<_, N, F>(|e| e.digest())?),
             }),
             Request::Stats => Ok(Body::Stats {
-                stats: self.recorder.engine.stats()?,
+                stats: self.recorder.call::<_, N, F>(|e| e.stats())?,
                 session: self.counts,
             }),
         }
@@ -657,18 +689,62 @@ fn run_on<E: BridgeEngine<N, F>>(
     opts: &BridgeOptions,
     device: &str,
 ) -> Result<(), String> {
-    let log = match &opts.log {
-        None => None,
-        Some(path) => Some(BufWriter::new(File::create(path).map_err(|e| {
-            format!("cannot create the step log {}: {e}", path.display())
-        })?)),
+    let (mut session, log_note) = match (&opts.resume, &opts.log) {
+        (Some(_), Some(_)) => {
+            return Err(
+                "give either --log (a new step log) or --resume (continue one), not both".into(),
+            )
+        }
+        (Some(path), None) => {
+            let log = StepLog::read(path)
+                .map_err(|e| format!("cannot resume from {}: {e}", path.display()))?;
+            let file = OpenOptions::new()
+                .write(true)
+                .open(path)
+                .and_then(|f| {
+                    // A record cut off by a crash is dropped: appending starts
+                    // after the last complete one.
+                    f.set_len(log.complete_len)?;
+                    Ok(f)
+                })
+                .map_err(|e| format!("cannot append to {}: {e}", path.display()))?;
+            let mut file = file;
+            file.seek(SeekFrom::End(0))
+                .map_err(|e| format!("cannot append to {}: {e}", path.display()))?;
+            let (recorder, resent) = Recorder::resume::<N, F>(engine, &log, BufWriter::new(file))
+                .map_err(|e| {
+                format!(
+                    "cannot bring the device to the state of {}: {e}",
+                    path.display()
+                )
+            })?;
+            note(format_args!(
+                "resumed {}: {} steps logged; the device was restored to the last checkpoint and {resent} step(s) re-sent",
+                path.display(),
+                log.steps.len()
+            ));
+            let session = Session::<E, BufWriter<File>, N, F>::with_recorder(recorder, device);
+            (session, format!(", appending to {}", path.display()))
+        }
+        (None, log_path) => {
+            let log = match log_path {
+                None => None,
+                Some(path) => Some(BufWriter::new(File::create(path).map_err(|e| {
+                    format!("cannot create the step log {}: {e}", path.display())
+                })?)),
+            };
+            let session = Session::<E, BufWriter<File>, N, F>::new(engine, log, device)
+                .map_err(|e| format!("cannot start the session: {e}"))?;
+            let log_note = match log_path {
+                Some(p) => format!(", step log {}", p.display()),
+                None => ", no step log".to_string(),
+            };
+            (session, log_note)
+        }
     };
-    let mut session = Session::<E, BufWriter<File>, N, F>::new(engine, log, device)
-        .map_err(|e| format!("cannot start the session: {e}"))?;
-    let log_note = match &opts.log {
-        Some(p) => format!(", step log {}", p.display()),
-        None => ", no step log".to_string(),
-    };
+    session
+        .recorder_mut()
+        .set_checkpoint_every(opts.checkpoint_every);
     note(format_args!(
         "serving {device}{log_note}; one JSON request per line on stdin"
     ));

@@ -11,7 +11,8 @@ use cgpi_core::{Adapter, Candidate, Outcome, Scores, UpdateReport};
 
 use crate::link::{Link, LinkError, Transport};
 use crate::steplog::{
-    LogCandidate, LogError, LogHeader, LogScores, LogWriter, Oracle, StepRecord, LOG_VERSION,
+    Checkpoint, LogCandidate, LogError, LogHeader, LogScores, LogWriter, Oracle, StepLog,
+    StepRecord, LOG_VERSION,
 };
 
 /// An error of an engine: the adapter refused the input, or the link failed.
@@ -105,6 +106,9 @@ pub trait Engine<const N: usize, const F: usize> {
     fn config(&mut self) -> Result<cgpi_core::Config, EngineError>;
     /// `[N, F, H, K, M]`.
     fn dims(&self) -> [u16; 5];
+    /// Replaces the adapter's state with a state blob (for a device: after
+    /// a fresh handshake, since it is used after a reboot).
+    fn restore(&mut self, blob: &[u8]) -> Result<(), EngineError>;
 }
 
 impl<const N: usize, const F: usize, const H: usize, const M: usize> Engine<N, F>
@@ -138,6 +142,10 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Engine<N, F
     fn dims(&self) -> [u16; 5] {
         Self::DIMS
     }
+    fn restore(&mut self, blob: &[u8]) -> Result<(), EngineError> {
+        self.import_state(blob)
+            .map_err(|e| EngineError::Other(format!("state refused: {e}")))
+    }
 }
 
 impl<T: Transport, const N: usize, const F: usize> Engine<N, F> for Link<T, N, F> {
@@ -151,7 +159,7 @@ impl<T: Transport, const N: usize, const F: usize> Engine<N, F> for Link<T, N, F
         Ok(Link::observe(self, outcome)?)
     }
     fn digest(&mut self) -> Result<u64, EngineError> {
-        Ok(self.hello()?.state_digest)
+        Ok(self.state_digest()?)
     }
     fn state(&mut self) -> Result<Vec<u8>, EngineError> {
         Ok(self.get_state()?.0)
@@ -166,6 +174,10 @@ impl<T: Transport, const N: usize, const F: usize> Engine<N, F> for Link<T, N, F
             .map(|i| i.dims)
             .unwrap_or([N as u16, F as u16, 0, 4, 0])
     }
+    fn restore(&mut self, blob: &[u8]) -> Result<(), EngineError> {
+        self.hello()?;
+        Ok(self.put_state(blob)?)
+    }
 }
 
 /// The configuration stored in a state blob (header, then the adapter's first field).
@@ -177,14 +189,66 @@ pub fn config_of_blob(blob: &[u8]) -> Result<cgpi_core::Config, EngineError> {
     Ok(config)
 }
 
-/// Runs an engine and records every step into a step log.
+/// How often the [`Recorder`] checkpoints the engine's state by default (steps).
+pub const DEFAULT_CHECKPOINT_EVERY: u32 = 100;
+
+/// How many times in a row a recovery is attempted before giving up.
+const MAX_RECOVERIES: u32 = 8;
+
+/// A decision that waits for its observe.
+struct Pending {
+    begin_episode: bool,
+    candidates: Vec<LogCandidate>,
+    scores: LogScores,
+}
+
+/// Runs an engine, records every step into a step log, and brings a
+/// rebooted device back.
+///
+/// The one source of truth for "where the engine is": the last checkpoint
+/// (the log header's initial state, then a [`Checkpoint`] every
+/// `checkpoint_every` steps), the steps recorded since, whether an episode
+/// was begun since the last step, and the decision waiting for its
+/// observe. When the engine reports that the device rebooted
+/// ([`LinkError::Rebooted`]), the recorder restores the checkpoint, re-sends
+/// the steps since (checking that every score and report comes out bit for
+/// bit as logged), re-sends a begun episode and the pending decision, and
+/// then retries the request that found the reboot: the caller gets the
+/// answer it would have had without the reboot, later.
 pub struct Recorder<E, W: Write> {
     pub engine: E,
     log: Option<LogWriter<W>>,
-    pending: Option<(bool, Vec<LogCandidate>, LogScores)>,
+    checkpoint: Checkpoint,
+    since: Vec<StepRecord>,
+    /// Steps recorded (in this log, including those before a `--resume`).
+    steps: u64,
+    checkpoint_every: u32,
+    pending: Option<Pending>,
     begin_next: bool,
     /// Oracle fields to attach to the next observed step.
     pub oracle: Option<Oracle>,
+    /// Recoveries after a device reboot so far.
+    pub recoveries: u64,
+}
+
+/// The digest of a state blob, as `Adapter::digest` computes it (64-bit
+/// FNV-1a of the blob's bytes).
+pub fn blob_digest(blob: &[u8]) -> u64 {
+    blob.iter().fold(0xCBF2_9CE4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01B3)
+    })
+}
+
+/// True when `e` says the device rebooted.
+pub fn is_reboot(e: &EngineError) -> bool {
+    matches!(e, EngineError::Link(LinkError::Rebooted))
+}
+
+fn same_bits<T: serde::Serialize>(a: &T, b: &T) -> bool {
+    match (postcard::to_allocvec(a), postcard::to_allocvec(b)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    }
 }
 
 impl<E, W: Write> Recorder<E, W> {
@@ -197,6 +261,7 @@ impl<E, W: Write> Recorder<E, W> {
     where
         E: Engine<N, F>,
     {
+        let initial_state = engine.state()?;
         let log = match out {
             None => None,
             Some(out) => {
@@ -204,26 +269,198 @@ impl<E, W: Write> Recorder<E, W> {
                     version: LOG_VERSION,
                     dims: engine.dims(),
                     config: engine.config()?,
-                    initial_state: engine.state()?,
+                    initial_state: initial_state.clone(),
                     writer: writer.to_string(),
                 };
                 Some(LogWriter::new(out, &header)?)
             }
         };
-        Ok(Recorder {
+        Ok(Self::with_checkpoint(
             engine,
             log,
+            Checkpoint {
+                steps: 0,
+                digest: blob_digest(&initial_state),
+                state: initial_state,
+            },
+            Vec::new(),
+            0,
+        ))
+    }
+
+    fn with_checkpoint(
+        engine: E,
+        log: Option<LogWriter<W>>,
+        checkpoint: Checkpoint,
+        since: Vec<StepRecord>,
+        steps: u64,
+    ) -> Self {
+        Recorder {
+            engine,
+            log,
+            checkpoint,
+            since,
+            steps,
+            checkpoint_every: DEFAULT_CHECKPOINT_EVERY,
             pending: None,
             begin_next: false,
             oracle: None,
-        })
+            recoveries: 0,
+        }
+    }
+
+    /// Continues the log `log` (read back from the file `out` appends to):
+    /// brings `engine` to the state after the log's last step (its last
+    /// checkpoint restored, the steps since re-sent and checked) before
+    /// anything new is accepted. Returns the recorder and the number of
+    /// steps re-sent.
+    pub fn resume<const N: usize, const F: usize>(
+        engine: E,
+        log: &StepLog,
+        out: W,
+    ) -> Result<(Self, usize), EngineError>
+    where
+        E: Engine<N, F>,
+    {
+        if engine.dims() != log.header.dims {
+            return Err(EngineError::Other(format!(
+                "the log was written for dimensions {:?}, the device has {:?}",
+                log.header.dims,
+                engine.dims()
+            )));
+        }
+        let (checkpoint, since) = log.last_checkpoint();
+        let resent = since.len();
+        let mut rec = Self::with_checkpoint(
+            engine,
+            Some(LogWriter::append(out)),
+            checkpoint,
+            since.to_vec(),
+            log.steps.len() as u64,
+        );
+        rec.recover::<N, F>()?;
+        Ok((rec, resent))
+    }
+
+    /// Checkpoint every `k` steps (0: only the log header's initial state).
+    pub fn set_checkpoint_every(&mut self, k: u32) {
+        self.checkpoint_every = k;
+    }
+
+    /// Steps recorded so far.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// True while a decision waits for its observe.
+    pub fn pending(&self) -> bool {
+        self.pending.is_some()
+    }
+
+    /// True when an episode was begun and no step has been recorded since.
+    pub fn episode_begun(&self) -> bool {
+        self.begin_next && self.pending.is_none()
+    }
+
+    /// Runs `f` on the engine; when the device turns out to have rebooted,
+    /// recovers (see the type's docs) and runs `f` again.
+    pub fn call<T, const N: usize, const F: usize>(
+        &mut self,
+        mut f: impl FnMut(&mut E) -> Result<T, EngineError>,
+    ) -> Result<T, EngineError>
+    where
+        E: Engine<N, F>,
+    {
+        let mut attempts = 0;
+        loop {
+            match f(&mut self.engine) {
+                Err(e) if is_reboot(&e) && attempts < MAX_RECOVERIES => {
+                    attempts += 1;
+                    self.recover::<N, F>()?;
+                }
+                other => return other,
+            }
+        }
+    }
+
+    /// Brings a rebooted engine back to where the recorder is.
+    fn recover<const N: usize, const F: usize>(&mut self) -> Result<(), EngineError>
+    where
+        E: Engine<N, F>,
+    {
+        let mut attempts = 0;
+        loop {
+            match self.try_recover::<N, F>() {
+                Ok(()) => break,
+                // Rebooted again during the recovery: start over.
+                Err(e) if is_reboot(&e) && attempts < MAX_RECOVERIES => attempts += 1,
+                Err(e) => {
+                    return Err(EngineError::Other(format!(
+                        "recovery after a device reboot failed: {e}"
+                    )))
+                }
+            }
+        }
+        self.recoveries += 1;
+        let _ = writeln!(
+            std::io::stderr(),
+            "cgpi: the device rebooted; restored the checkpoint after step {} and re-sent {} step(s){}",
+            self.checkpoint.steps,
+            self.since.len(),
+            if self.pending.is_some() { " and the pending decision" } else { "" }
+        );
+        Ok(())
+    }
+
+    fn try_recover<const N: usize, const F: usize>(&mut self) -> Result<(), EngineError>
+    where
+        E: Engine<N, F>,
+    {
+        self.engine.restore(&self.checkpoint.state)?;
+        let diverged = |what: &str, step: u64| {
+            EngineError::Other(format!(
+                "the restored device computes another {what} at step {step} than the log: its state is not the logged one"
+            ))
+        };
+        for (i, step) in self.since.iter().enumerate() {
+            let index = self.checkpoint.steps + i as u64;
+            if step.begin_episode {
+                self.engine.begin_episode()?;
+            }
+            let scores = self.engine.decide(&to_core::<F>(&step.candidates)?)?;
+            if let Some(logged) = &step.scores {
+                if !same_bits(logged, &LogScores::from_core(&scores)) {
+                    return Err(diverged("decision", index));
+                }
+            }
+            let report = self.engine.observe(&step.outcome)?;
+            if let Some(logged) = &step.report {
+                if !same_bits(logged, &report) {
+                    return Err(diverged("update report", index));
+                }
+            }
+        }
+        match &self.pending {
+            Some(p) => {
+                if p.begin_episode {
+                    self.engine.begin_episode()?;
+                }
+                let scores = self.engine.decide(&to_core::<F>(&p.candidates)?)?;
+                if !same_bits(&p.scores, &LogScores::from_core(&scores)) {
+                    return Err(diverged("decision", self.steps));
+                }
+            }
+            None if self.begin_next => self.engine.begin_episode()?,
+            None => {}
+        }
+        Ok(())
     }
 
     pub fn begin_episode<const N: usize, const F: usize>(&mut self) -> Result<(), EngineError>
     where
         E: Engine<N, F>,
     {
-        self.engine.begin_episode()?;
+        self.call::<_, N, F>(|e| e.begin_episode())?;
         self.begin_next = true;
         self.pending = None;
         Ok(())
@@ -236,12 +473,12 @@ impl<E, W: Write> Recorder<E, W> {
     where
         E: Engine<N, F>,
     {
-        let scores = self.engine.decide(candidates)?;
-        self.pending = Some((
-            self.begin_next,
-            candidates.iter().map(LogCandidate::from_core).collect(),
-            LogScores::from_core(&scores),
-        ));
+        let scores = self.call::<_, N, F>(|e| e.decide(candidates))?;
+        self.pending = Some(Pending {
+            begin_episode: self.begin_next,
+            candidates: candidates.iter().map(LogCandidate::from_core).collect(),
+            scores: LogScores::from_core(&scores),
+        });
         Ok(scores)
     }
 
@@ -252,20 +489,46 @@ impl<E, W: Write> Recorder<E, W> {
     where
         E: Engine<N, F>,
     {
-        let report = self.engine.observe(outcome)?;
-        if let Some((begin, candidates, scores)) = self.pending.take() {
+        let report = self.call::<_, N, F>(|e| e.observe(outcome))?;
+        if let Some(p) = self.pending.take() {
             self.begin_next = false;
+            let record = StepRecord {
+                begin_episode: p.begin_episode,
+                candidates: p.candidates,
+                outcome: *outcome,
+                scores: Some(p.scores),
+                report: Some(report),
+                oracle: self.oracle.take(),
+            };
             if let Some(log) = self.log.as_mut() {
-                log.step(&StepRecord {
-                    begin_episode: begin,
-                    candidates,
-                    outcome: *outcome,
-                    scores: Some(scores),
-                    report: Some(report),
-                    oracle: self.oracle.take(),
-                })?;
+                log.step(&record)?;
+            }
+            self.since.push(record);
+            self.steps += 1;
+            if self.checkpoint_every > 0 && self.since.len() >= self.checkpoint_every as usize {
+                self.take_checkpoint::<N, F>()?;
             }
         }
         Ok(report)
+    }
+
+    /// Reads the engine's state into a new checkpoint (and the log).
+    pub fn take_checkpoint<const N: usize, const F: usize>(&mut self) -> Result<(), EngineError>
+    where
+        E: Engine<N, F>,
+    {
+        let state = self.call::<_, N, F>(|e| e.state())?;
+        let digest = blob_digest(&state);
+        let checkpoint = Checkpoint {
+            steps: self.steps,
+            digest,
+            state,
+        };
+        if let Some(log) = self.log.as_mut() {
+            log.checkpoint(&checkpoint)?;
+        }
+        self.checkpoint = checkpoint;
+        self.since.clear();
+        Ok(())
     }
 }

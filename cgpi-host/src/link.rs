@@ -83,6 +83,10 @@ pub enum LinkError {
     DimensionMismatch { device: [u16; 5], host: [u16; 2] },
     /// The device answered something that does not fit the request.
     UnexpectedResponse(String),
+    /// The device has no session: it rebooted since the last handshake
+    /// (`NoSession`). Nothing of the request was applied; the device runs
+    /// the adapter it booted with until the host restores its state.
+    Rebooted,
 }
 
 impl fmt::Display for LinkError {
@@ -102,6 +106,9 @@ impl fmt::Display for LinkError {
                 "device capacities [N, F, H, K, M] = {device:?} do not match this host's N, F = {host:?}"
             ),
             LinkError::UnexpectedResponse(s) => write!(f, "unexpected response: {s}"),
+            LinkError::Rebooted => f.write_str(
+                "the device has rebooted since the handshake (it answered NoSession); its state is the one it booted with",
+            ),
         }
     }
 }
@@ -203,6 +210,11 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
         self.info.as_ref()
     }
 
+    /// The transport back (e.g. to open a new link on the same device).
+    pub fn into_transport(self) -> T {
+        self.transport
+    }
+
     /// The transport, for tests that inject raw bytes.
     pub fn transport_mut(&mut self) -> &mut T {
         &mut self.transport
@@ -238,7 +250,8 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
     }
 
     /// Sends one request and waits for its response, retrying with the same
-    /// sequence number. An `Error` response becomes `LinkError::Device`.
+    /// sequence number. An `Error` response becomes `LinkError::Device`,
+    /// except `NoSession`, which becomes `LinkError::Rebooted`.
     pub fn call(&mut self, body: RequestBody<N, F>) -> Result<ResponseBody<N>, LinkError> {
         let seq = self.next_seq;
         self.next_seq = self.next_seq.wrapping_add(1).max(1);
@@ -252,6 +265,9 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
             self.transport.send(&frame)?;
             if let Some(resp) = self.wait_for(seq)? {
                 return match resp {
+                    ResponseBody::Error(WireError::Handler(
+                        cgpi_core::wire::HandlerError::NoSession,
+                    )) => Err(LinkError::Rebooted),
                     ResponseBody::Error(e) => Err(LinkError::Device(e)),
                     other => Ok(other),
                 };
@@ -329,7 +345,17 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
 
     /// `Configure`: a fresh adapter under `config`.
     pub fn configure(&mut self, config: Config) -> Result<(), LinkError> {
-        self.ack(RequestBody::Configure(config))
+        self.ack(RequestBody::Configure(config))?;
+        self.config_changed(&config);
+        Ok(())
+    }
+
+    /// Keeps the handshake's `Info` current after the host changed the
+    /// configuration (the digest the device would now report).
+    fn config_changed(&mut self, config: &Config) {
+        if let Some(info) = self.info.as_mut() {
+            info.config_digest = cgpi_core::state::fnv1a(config);
+        }
     }
 
     /// `BeginEpisode`.
@@ -366,6 +392,17 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
             ResponseBody::Update(r) => Ok(r),
             other => Err(LinkError::UnexpectedResponse(format!(
                 "{other:?} to Observe"
+            ))),
+        }
+    }
+
+    /// The digest of the device's current state (from a `GetState` of the
+    /// first chunk: unlike `Hello`, it fails with `Rebooted` after a reboot).
+    pub fn state_digest(&mut self) -> Result<u64, LinkError> {
+        match self.call(RequestBody::GetState { offset: 0 })? {
+            ResponseBody::StateChunk { digest, .. } => Ok(digest),
+            other => Err(LinkError::UnexpectedResponse(format!(
+                "{other:?} to GetState"
             ))),
         }
     }
@@ -430,6 +467,9 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
             })?;
             offset = end;
             if offset >= blob.len() {
+                if let Ok(config) = crate::engine::config_of_blob(blob) {
+                    self.config_changed(&config);
+                }
                 return Ok(());
             }
         }

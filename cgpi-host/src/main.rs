@@ -195,11 +195,21 @@ struct BridgeArgs {
     #[arg(long = "virtual")]
     virtual_device: bool,
     /// Record a step log while running.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     log: Option<PathBuf>,
     /// Configuration (TOML) sent to the device first.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     config: Option<PathBuf>,
+    /// Checkpoint the device state into the step log every K steps (GetState);
+    /// after a device reboot the bridge restores the last checkpoint and
+    /// re-sends the steps since. 0: only the log header's initial state.
+    #[arg(long, value_name = "K", default_value_t = cgpi_host::engine::DEFAULT_CHECKPOINT_EVERY)]
+    checkpoint_every: u32,
+    /// Continue a step log after the bridge itself restarted: the device is
+    /// brought to the log's last state before new steps are accepted, and
+    /// new steps are appended to the same log.
+    #[arg(long, value_name = "LOG")]
+    resume: Option<PathBuf>,
 }
 
 /// A failure with its exit status.
@@ -610,6 +620,8 @@ fn bridge(a: BridgeArgs) -> Result<()> {
         virtual_device: a.virtual_device,
         log: a.log,
         config,
+        checkpoint_every: a.checkpoint_every,
+        resume: a.resume,
     })
     .map_err(|e| Failure(2, e))
 }

@@ -6,10 +6,17 @@
 //! # Format (version 1)
 //!
 //! ```text
-//! file    = magic record(header) record(step)*
+//! file    = magic record(header) (record(step) | record(checkpoint))*
 //! magic   = "CGPISTEP" (8 bytes)
 //! record  = len: u32 le | body: postcard, len bytes | crc32(body): u32 le
 //! ```
+//!
+//! Record kinds are told apart by the body's first byte: a step's body
+//! starts with its `begin_episode` flag (0 or 1, a postcard `bool`); a
+//! checkpoint's body is the byte [`CHECKPOINT_KIND`] (2) followed by a
+//! postcard [`Checkpoint`]. A log without checkpoints is byte for byte what
+//! earlier writers wrote, and readers that predate checkpoints refuse a
+//! log that has them (a step body cannot start with 2).
 //!
 //! The header holds the format version, the adapter's dimensions, its
 //! configuration and its complete initial state blob (so a replay starts
@@ -121,6 +128,23 @@ pub struct StepRecord {
     pub oracle: Option<Oracle>,
 }
 
+/// First body byte of a checkpoint record (a step's is 0 or 1).
+pub const CHECKPOINT_KIND: u8 = 2;
+
+/// The device state after `steps` step records: written by the bridge
+/// every K steps (`GetState`), so that a rebooted device, or a restarted
+/// bridge (`--resume`), is brought back by restoring the last checkpoint
+/// and re-sending the steps logged after it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// Step records before this checkpoint in the log.
+    pub steps: u64,
+    /// `Adapter::digest` of the state.
+    pub digest: u64,
+    /// The complete state blob.
+    pub state: Vec<u8>,
+}
+
 /// Why a log could not be read or written.
 #[derive(Debug)]
 pub enum LogError {
@@ -229,16 +253,35 @@ impl<W: Write> LogWriter<W> {
 
     fn record<T: Serialize>(&mut self, value: &T) -> Result<(), LogError> {
         let body = postcard::to_allocvec(value).map_err(|e| LogError::Io(io::Error::other(e)))?;
-        self.out.write_all(&(body.len() as u32).to_le_bytes())?;
-        self.out.write_all(&body)?;
-        self.out.write_all(&CRC.checksum(&body).to_le_bytes())?;
-        self.out.flush()?;
-        Ok(())
+        self.raw_record(&body)
     }
 
     /// Appends one step.
     pub fn step(&mut self, step: &StepRecord) -> Result<(), LogError> {
         self.record(step)
+    }
+
+    /// Appends a checkpoint record.
+    pub fn checkpoint(&mut self, checkpoint: &Checkpoint) -> Result<(), LogError> {
+        let mut body = vec![CHECKPOINT_KIND];
+        body.extend(
+            postcard::to_allocvec(checkpoint).map_err(|e| LogError::Io(io::Error::other(e)))?,
+        );
+        self.raw_record(&body)
+    }
+
+    fn raw_record(&mut self, body: &[u8]) -> Result<(), LogError> {
+        self.out.write_all(&(body.len() as u32).to_le_bytes())?;
+        self.out.write_all(body)?;
+        self.out.write_all(&CRC.checksum(body).to_le_bytes())?;
+        self.out.flush()?;
+        Ok(())
+    }
+
+    /// Continues a log: `out` is positioned after its last complete record
+    /// (see [`StepLog::complete_len`]); nothing is written now.
+    pub fn append(out: W) -> Self {
+        LogWriter { out }
     }
 
     /// The underlying writer.
@@ -252,8 +295,12 @@ impl<W: Write> LogWriter<W> {
 pub struct StepLog {
     pub header: LogHeader,
     pub steps: Vec<StepRecord>,
+    /// Checkpoint records, in order (each says how many steps precede it).
+    pub checkpoints: Vec<Checkpoint>,
     /// `Some` when the file ended in the middle of a record (the steps before it are intact).
     pub truncated: Option<LogError>,
+    /// Bytes up to the end of the last complete record (where to append).
+    pub complete_len: u64,
 }
 
 fn read_record(bytes: &[u8], pos: &mut usize, index: usize) -> Result<Option<Vec<u8>>, LogError> {
@@ -281,6 +328,22 @@ fn read_record(bytes: &[u8], pos: &mut usize, index: usize) -> Result<Option<Vec
 }
 
 impl StepLog {
+    /// The last checkpoint (the header's initial state when the log has
+    /// none) and the steps logged after it.
+    pub fn last_checkpoint(&self) -> (Checkpoint, &[StepRecord]) {
+        let checkpoint = self
+            .checkpoints
+            .last()
+            .cloned()
+            .unwrap_or_else(|| Checkpoint {
+                steps: 0,
+                digest: crate::engine::blob_digest(&self.header.initial_state),
+                state: self.header.initial_state.clone(),
+            });
+        let from = (checkpoint.steps as usize).min(self.steps.len());
+        (checkpoint, &self.steps[from..])
+    }
+
     /// Reads a whole log. A cut-off last record is reported in `truncated`;
     /// any other damage (bad CRC, undecodable record) is an error naming the record.
     pub fn read(path: &Path) -> Result<StepLog, LogError> {
@@ -309,16 +372,39 @@ impl StepLog {
             return Err(LogError::UnsupportedVersion(header.version));
         }
         let mut steps = Vec::new();
+        let mut checkpoints = Vec::new();
         loop {
-            let index = steps.len() + 1;
+            let index = steps.len() + checkpoints.len() + 1;
             let offset = pos as u64;
             match read_record(bytes, &mut pos, index) {
                 Ok(None) => {
                     return Ok(StepLog {
                         header,
                         steps,
+                        checkpoints,
                         truncated: None,
+                        complete_len: offset,
                     })
+                }
+                Ok(Some(body)) if body.first() == Some(&CHECKPOINT_KIND) => {
+                    let checkpoint: Checkpoint =
+                        postcard::from_bytes(&body[1..]).map_err(|e| LogError::Decode {
+                            index,
+                            offset,
+                            reason: format!("checkpoint: {e}"),
+                        })?;
+                    if checkpoint.steps != steps.len() as u64 {
+                        return Err(LogError::Decode {
+                            index,
+                            offset,
+                            reason: format!(
+                                "checkpoint after {} steps says {}",
+                                steps.len(),
+                                checkpoint.steps
+                            ),
+                        });
+                    }
+                    checkpoints.push(checkpoint);
                 }
                 Ok(Some(body)) => {
                     let step: StepRecord =
@@ -333,7 +419,9 @@ impl StepLog {
                     return Ok(StepLog {
                         header,
                         steps,
+                        checkpoints,
                         truncated: Some(e),
+                        complete_len: offset,
                     })
                 }
                 Err(e) => return Err(e),

@@ -116,6 +116,12 @@ pub struct Info {
     pub config_digest: u64,
     /// `Adapter::digest` of the current state.
     pub state_digest: u64,
+    /// Boot identifier: the number of boots since the device was last
+    /// powered on (1 after a power cut, +1 after each warm reset), kept in
+    /// RAM that a reset does not clear. It tells the operator what happened;
+    /// a host detects a reboot with certainty by [`HandlerError::NoSession`]
+    /// (see PROTOCOL.md, "Boot identifier and recovery").
+    pub boot: u32,
 }
 
 /// Counters of the device since boot.
@@ -183,6 +189,10 @@ pub enum HandlerError {
     State(StateError),
     /// State transfer out of order or too large.
     Transfer(TransferError),
+    /// A request other than `Hello` before any `Hello` since boot: the
+    /// device has rebooted (or the host never opened a session). Nothing
+    /// was applied; the adapter is the one the device booted with.
+    NoSession,
 }
 
 /// Every error a device can answer: link errors separated from handler errors.
@@ -209,11 +219,12 @@ pub enum ErrorKind {
     Config = 10,
     State = 11,
     Transfer = 12,
+    NoSession = 13,
 }
 
 impl ErrorKind {
     /// Number of error kinds.
-    pub const COUNT: usize = 13;
+    pub const COUNT: usize = 14;
 }
 
 impl WireError {
@@ -234,6 +245,7 @@ impl WireError {
                 HandlerError::Config(_) => ErrorKind::Config,
                 HandlerError::State(_) => ErrorKind::State,
                 HandlerError::Transfer(_) => ErrorKind::Transfer,
+                HandlerError::NoSession => ErrorKind::NoSession,
             },
         }
     }
@@ -249,6 +261,9 @@ impl core::fmt::Display for WireError {
             WireError::Handler(HandlerError::State(e)) => write!(f, "state refused: {e}"),
             WireError::Handler(HandlerError::UnsupportedProtocol { device, host }) => {
                 write!(f, "device speaks protocol {device}, host {host}")
+            }
+            WireError::Handler(HandlerError::NoSession) => {
+                f.write_str("no session: the device has rebooted since the last Hello")
             }
             WireError::Handler(h) => write!(f, "request refused: {h:?}"),
         }

@@ -83,6 +83,10 @@ struct Handler<
     scratch: [u8; TX],
     staging: Vec<u8, S>,
     staging_total: u32,
+    /// A `Hello` was answered since boot (see [`HandlerError::NoSession`]).
+    session: bool,
+    /// Reported in `Info::boot`.
+    boot: u32,
 }
 
 /// The device service with its buffers. See the module docs.
@@ -141,8 +145,16 @@ impl<
                 scratch: [0; TX],
                 staging: Vec::new(),
                 staging_total: 0,
+                session: false,
+                boot: 0,
             },
         }
+    }
+
+    /// Sets the boot identifier reported in `Info::boot` (the firmware's
+    /// boot counter; 0 when the platform has none).
+    pub fn set_boot(&mut self, boot: u32) {
+        self.handler.boot = boot;
     }
 
     /// The adapter being served.
@@ -277,6 +289,16 @@ impl<
                     };
                     return self.reply_uncached(Some(seq), response);
                 }
+                // A device without a session has rebooted since the host's
+                // last `Hello`: it says so to every request, so that no request
+                // meant for the state before the reboot is applied to the
+                // state after it (PROTOCOL.md, "Boot identifier and recovery").
+                if !self.session {
+                    return self.reply_uncached(
+                        Some(seq),
+                        ResponseBody::Error(WireError::Handler(HandlerError::NoSession)),
+                    );
+                }
                 if self.cached_seq == Some(seq) {
                     self.stats.duplicates = self.stats.duplicates.wrapping_add(1);
                     return self.cache.get(..self.cache_len).unwrap_or(&[]);
@@ -321,6 +343,7 @@ impl<
             max_response_frame: TX as u32,
             config_digest: fnv1a(self.adapter.config()),
             state_digest: self.adapter.digest(),
+            boot: self.boot,
         }
     }
 
@@ -338,6 +361,7 @@ impl<
         let handler_error = |e| ResponseBody::Error(WireError::Handler(e));
         match body {
             RequestBody::Hello { protocol } if protocol == PROTOCOL_VERSION => {
+                self.session = true;
                 ResponseBody::Info(self.info())
             }
             RequestBody::Hello { protocol } => handler_error(HandlerError::UnsupportedProtocol {
