@@ -7,10 +7,11 @@
 //! * [`engine`]: where steps run (the core in process, or a device), and the
 //!   [`engine::Recorder`] that writes step logs; [`steplog`] is the format,
 //!   [`json`] its exact JSON form, [`replay`] the bit-for-bit replay,
-//!   [`summary`] the adaptation summary, [`config_file`] the TOML configuration.
+//!   [`config_file`] the TOML configuration.
 //! * [`bridge`]: JSON lines for the perception computer (`BRIDGE.md`).
-//! * [`sim`]: the closed-loop navigation simulator and the evaluation;
-//!   [`plot`] draws its SVG figures.
+//! * [`sim_commands`]: `cgpi demo`, `eval`, `sweep` and `tune`, on the
+//!   simulator of the `cgpi-sim` crate (which also holds the adaptation
+//!   summary and the SVG figures).
 //! * [`qemu`]: running the firmware under QEMU.
 
 pub mod bridge;
@@ -18,9 +19,7 @@ pub mod config_file;
 pub mod engine;
 pub mod json;
 pub mod link;
-pub mod plot;
 pub mod qemu;
 pub mod replay;
-pub mod sim;
+pub mod sim_commands;
 pub mod steplog;
-pub mod summary;

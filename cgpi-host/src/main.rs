@@ -16,9 +16,9 @@ use cgpi_host::engine::Engine;
 use cgpi_host::json::{unhex, JsonHeader, JsonStep};
 use cgpi_host::link::{Link, LinkOptions, SerialTransport};
 use cgpi_host::replay::replay;
-use cgpi_host::sim::agent::PerceptionParams;
-use cgpi_host::sim::commands;
+use cgpi_host::sim_commands as commands;
 use cgpi_host::steplog::{LogHeader, LogWriter, StepLog, LOG_VERSION};
+use cgpi_sim::agent::PerceptionParams;
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -516,7 +516,7 @@ fn import(input: PathBuf, output: PathBuf) -> Result<()> {
 
 fn inspect(path: PathBuf, json: bool) -> Result<()> {
     let log = read_log(&path)?;
-    let mut summary = cgpi_host::summary::Summary::default();
+    let mut summary = cgpi_sim::summary::Summary::default();
     let mut episodes = 0u64;
     let mut with_outputs = 0u64;
     let mut with_oracle = 0u64;

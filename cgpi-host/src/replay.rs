@@ -13,7 +13,7 @@ use indicatif::ProgressBar;
 use crate::engine::{to_core, Engine, EngineError};
 use crate::json::JsonStep;
 use crate::steplog::{LogScores, StepLog, StepRecord};
-use crate::summary::Summary;
+use cgpi_sim::summary::Summary;
 
 /// The first output that differs from the log.
 #[derive(Clone, Debug, PartialEq)]

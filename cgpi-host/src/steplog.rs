@@ -100,13 +100,7 @@ impl LogScores {
 }
 
 /// Ground truth for post-hoc diagnostics (CPC, WUR); never shown to the adapter.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Oracle {
-    /// One-step geodesic progress `d(u, goal) - d(v, goal)` of the executed action.
-    pub progress: f32,
-    /// Geodesic distance to the goal after the action.
-    pub distance_to_goal: f32,
-}
+pub use cgpi_sim::summary::Oracle;
 
 /// One decision step: inputs, outputs and optional oracle fields.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

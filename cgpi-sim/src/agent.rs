@@ -36,7 +36,7 @@
 use cgpi_core::{Candidate, Evidence, K};
 use serde::Serialize;
 
-use super::world::NavGraph;
+use crate::world::NavGraph;
 
 /// Reranker feature width used by the simulator (the firmware profile's `F`).
 pub const F: usize = 8;

@@ -12,15 +12,15 @@
 use cgpi_core::optim::optimizer_step;
 use cgpi_core::policy::evaluate;
 use cgpi_core::{
-    Adapter, CandidateKind, Config, CreditKind, EvidenceStats, Outcome, Params, UpdateOutcome, K,
+    Adapter, Candidate, CandidateKind, Config, CreditKind, EvidenceStats, Outcome, Params, Scores,
+    UpdateOutcome, UpdateReport, K,
 };
 use serde::Serialize;
 
-use super::agent::{grounded, make_step, PerceptionParams, SimRng, SimWorld, F, N};
-use super::tent::Tent;
-use super::world::Episode;
-use crate::steplog::Oracle;
-use crate::summary::Summary;
+use crate::agent::{grounded, make_step, PerceptionParams, SimRng, SimWorld, F, N};
+use crate::summary::{Oracle, Summary};
+use crate::tent::Tent;
+use crate::world::Episode;
 
 /// The adapter the simulator runs (the firmware profile).
 pub type SimAdapter = Adapter<N, F, 8, 32>;
@@ -154,64 +154,38 @@ pub fn run(
     run_inner(worlds, episodes, spec, opts, &mut |_| {}, None, &mut || {})
 }
 
-/// [`run`], writing every step of a CGPI method (with oracle progress) to
-/// a step log, and calling `on_episode` after each episode.
-pub fn run_logged(
+/// One decision step of a CGPI run, as handed to a step sink: the inputs,
+/// the outputs and the oracle fields (never shown to the adapter).
+#[derive(Clone, Copy, Debug)]
+pub struct SimStep<'a> {
+    /// `begin_episode` was called before this step.
+    pub begin_episode: bool,
+    pub candidates: &'a [Candidate<F>],
+    pub outcome: Outcome,
+    pub scores: &'a Scores<N>,
+    pub report: UpdateReport,
+    pub oracle: Option<Oracle>,
+}
+
+/// [`run`], handing every step of a CGPI method to `on_step` (the caller
+/// writes step logs), and calling `on_episode` after each episode.
+pub fn run_with_steps(
     worlds: &[SimWorld],
     episodes: &[(usize, Episode)],
     spec: &MethodSpec,
     opts: &RunOptions,
-    log: Option<&mut dyn std::io::Write>,
+    on_step: &mut dyn FnMut(&SimStep),
     on_episode: &mut dyn FnMut(),
-) -> Result<RunRecord, crate::steplog::LogError> {
-    let (Some(out), Method::Cgpi(cfg)) = (log, &spec.method) else {
-        return Ok(run_inner(
-            worlds,
-            episodes,
-            spec,
-            opts,
-            &mut |_| {},
-            None,
-            on_episode,
-        ));
-    };
-    let adapter = SimAdapter::new(*cfg)
-        .map_err(|e| crate::steplog::LogError::Io(std::io::Error::other(e.to_string())))?;
-    let mut state = vec![0u8; adapter.state_len()];
-    let n = adapter
-        .export_state(&mut state)
-        .map(|s| s.len())
-        .unwrap_or(0);
-    state.truncate(n);
-    let header = crate::steplog::LogHeader {
-        version: crate::steplog::LOG_VERSION,
-        dims: SimAdapter::DIMS,
-        config: *cfg,
-        initial_state: state,
-        writer: concat!("cgpi simulator ", env!("CARGO_PKG_VERSION")).to_string(),
-    };
-    let mut writer = crate::steplog::LogWriter::new(out, &header)?;
-    let mut error = None;
-    let mut sink = |step: &crate::steplog::StepRecord| {
-        if error.is_none() {
-            if let Err(e) = writer.step(step) {
-                error = Some(e);
-            }
-        }
-    };
-    let rec = run_inner(
+) -> RunRecord {
+    run_inner(
         worlds,
         episodes,
         spec,
         opts,
         &mut |_| {},
-        Some(&mut sink),
+        Some(on_step),
         on_episode,
-    );
-    match error {
-        Some(e) => Err(e),
-        None => Ok(rec),
-    }
+    )
 }
 
 enum Policy {
@@ -237,7 +211,7 @@ fn run_inner(
     spec: &MethodSpec,
     opts: &RunOptions,
     evidence_sink: &mut dyn FnMut(&[f32; K]),
-    mut step_sink: Option<&mut dyn FnMut(&crate::steplog::StepRecord)>,
+    mut step_sink: Option<&mut dyn FnMut(&SimStep)>,
     on_episode: &mut dyn FnMut(),
 ) -> RunRecord {
     let mut policy = match &spec.method {
@@ -271,7 +245,7 @@ fn run_inner(
         };
         for t in 0..ep.step_cap {
             let mut rng = SimRng::new(mix(opts.seed, i as u64, u64::from(t)));
-            let mut scores: Option<crate::steplog::LogScores> = None;
+            let mut scores: Option<Scores<N>> = None;
             let (cands, truth) =
                 make_step(world, u, ep.goal, &trace.nodes, &opts.perception, &mut rng);
             for c in &cands {
@@ -292,26 +266,23 @@ fn run_inner(
                     let s = a
                         .decide(&cands)
                         .unwrap_or_else(|e| panic!("simulator produced an invalid step: {e}"));
-                    scores = Some(crate::steplog::LogScores::from_core(&s));
-                    (argmax(&s.probs), Some(before))
+                    let j = argmax(&s.probs);
+                    scores = Some(s);
+                    (j, Some(before))
                 }
             };
-            let mut log_step =
-                |outcome: Outcome, report: cgpi_core::UpdateReport, oracle: Option<Oracle>| {
-                    if let Some(sink) = step_sink.as_deref_mut() {
-                        sink(&crate::steplog::StepRecord {
-                            begin_episode: t == 0,
-                            candidates: cands
-                                .iter()
-                                .map(crate::steplog::LogCandidate::from_core)
-                                .collect(),
-                            outcome,
-                            scores: scores.clone(),
-                            report: Some(report),
-                            oracle,
-                        });
-                    }
-                };
+            let mut log_step = |outcome: Outcome, report: UpdateReport, oracle: Option<Oracle>| {
+                if let (Some(sink), Some(scores)) = (step_sink.as_deref_mut(), scores.as_ref()) {
+                    sink(&SimStep {
+                        begin_episode: t == 0,
+                        candidates: &cands,
+                        outcome,
+                        scores,
+                        report,
+                        oracle,
+                    });
+                }
+            };
             let Some(v) = truth.targets[j] else {
                 // STOP.
                 if let Policy::Cgpi(a) = &mut policy {

@@ -1,4 +1,4 @@
-//! Navigation graphs and episodes (`cgpi_host::sim::world`): the
+//! Navigation graphs and episodes (`cgpi_sim::world`): the
 //! Matterport3D connectivity and R2R loaders on tiny hand-written files,
 //! their errors, the house generator and generated episodes.
 //!
@@ -9,7 +9,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use cgpi_host::sim::world::{
+use cgpi_sim::world::{
     count_floors, generate_episodes, generate_episodes_with, generate_house, load_connectivity,
     load_connectivity_dir, load_r2r, Episode, EpisodeParams, HouseParams, NavGraph, SplitMix64,
     WorldError, STEP_CAP,

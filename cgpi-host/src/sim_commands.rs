@@ -1,7 +1,7 @@
 //! The simulator's commands: `cgpi demo`, `cgpi eval`, `cgpi sweep`, `cgpi tune`.
 //!
 //! Owns: what each command runs, prints and writes. Must not touch: the
-//! simulation itself (`run`, `eval`).
+//! simulation itself (`cgpi_sim::run`, `cgpi_sim::eval`).
 
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal};
@@ -11,14 +11,20 @@ use cgpi_core::Config;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 
-use super::agent::PerceptionParams;
-use super::eval::{
+use cgpi_sim::agent::PerceptionParams;
+use cgpi_sim::eval::{
     all_methods, builtin_suite, evaluate, mp3d_suite, render_tables, score, successes,
     suite_config, MethodRow, Suite,
 };
-use super::metrics::{running_mean, Ci95};
-use super::run::{run, run_logged, Method, MethodSpec, RunOptions};
-use crate::plot::{LineChart, ScatterPlot};
+use cgpi_sim::metrics::{running_mean, Ci95};
+use cgpi_sim::plot::{LineChart, ScatterPlot};
+use cgpi_sim::run::{
+    run, run_with_steps, Method, MethodSpec, RunOptions, RunRecord, SimAdapter, SimStep,
+};
+
+use crate::steplog::{
+    LogCandidate, LogError, LogHeader, LogScores, LogWriter, StepRecord, LOG_VERSION,
+};
 
 /// Counterfactual horizon `H` (`method.md` §7).
 pub const HORIZON: u32 = 3;
@@ -54,6 +60,69 @@ fn builtin_setup(
     };
     let cfg = suite_config(&suite, base, &opts);
     (suite, opts, cfg)
+}
+
+/// [`run`], writing every step of a CGPI method (with oracle progress) to
+/// a step log, and calling `on_episode` after each episode.
+pub fn run_logged(
+    worlds: &[cgpi_sim::agent::SimWorld],
+    episodes: &[(usize, cgpi_sim::world::Episode)],
+    spec: &MethodSpec,
+    opts: &RunOptions,
+    log: Option<&mut dyn std::io::Write>,
+    on_episode: &mut dyn FnMut(),
+) -> Result<RunRecord, LogError> {
+    let (Some(out), Method::Cgpi(cfg)) = (log, &spec.method) else {
+        return Ok(run_with_steps(
+            worlds,
+            episodes,
+            spec,
+            opts,
+            &mut |_| {},
+            on_episode,
+        ));
+    };
+    let adapter =
+        SimAdapter::new(*cfg).map_err(|e| LogError::Io(std::io::Error::other(e.to_string())))?;
+    let mut state = vec![0u8; adapter.state_len()];
+    let n = adapter
+        .export_state(&mut state)
+        .map(|s| s.len())
+        .unwrap_or(0);
+    state.truncate(n);
+    let header = LogHeader {
+        version: LOG_VERSION,
+        dims: SimAdapter::DIMS,
+        config: *cfg,
+        initial_state: state,
+        writer: concat!("cgpi simulator ", env!("CARGO_PKG_VERSION")).to_string(),
+    };
+    let mut writer = LogWriter::new(out, &header)?;
+    let mut error = None;
+    let mut sink = |step: &SimStep| {
+        if error.is_none() {
+            let record = StepRecord {
+                begin_episode: step.begin_episode,
+                candidates: step
+                    .candidates
+                    .iter()
+                    .map(LogCandidate::from_core)
+                    .collect(),
+                outcome: step.outcome,
+                scores: Some(LogScores::from_core(step.scores)),
+                report: Some(step.report),
+                oracle: step.oracle,
+            };
+            if let Err(e) = writer.step(&record) {
+                error = Some(e);
+            }
+        }
+    };
+    let rec = run_with_steps(worlds, episodes, spec, opts, &mut sink, on_episode);
+    match error {
+        Some(e) => Err(e),
+        None => Ok(rec),
+    }
 }
 
 /// `cgpi demo`: frozen and CGPI side by side on one stream of built-in worlds.

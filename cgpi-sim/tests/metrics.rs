@@ -1,7 +1,7 @@
 //! The navigation metrics and diagnostics of `method.md` §7 against
 //! trajectories computed by hand.
 
-use cgpi_host::sim::metrics::{
+use cgpi_sim::metrics::{
     episode, mean_ci95, running_mean, t975, Aggregate, CandidateGamma, Ci95, Counterfactual,
     EpisodeMetrics, MetricsError, SUCCESS_RADIUS_M,
 };

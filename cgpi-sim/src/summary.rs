@@ -5,9 +5,16 @@
 //! Owns: those statistics. Must not touch: the adapter; it reads reports.
 
 use cgpi_core::{CreditKind, RollbackReason, SkipReason, UpdateOutcome, UpdateReport};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-use crate::steplog::Oracle;
+/// Ground truth for post-hoc diagnostics (CPC, WUR); never shown to the adapter.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Oracle {
+    /// One-step geodesic progress `d(u, goal) - d(v, goal)` of the executed action.
+    pub progress: f32,
+    /// Geodesic distance to the goal after the action.
+    pub distance_to_goal: f32,
+}
 
 /// Running statistics over update reports.
 #[derive(Clone, Debug, Default, Serialize)]

@@ -12,10 +12,10 @@ use std::path::Path;
 use cgpi_core::{Ablation, Config, Protocol, SignalVariant};
 use serde::Serialize;
 
-use super::agent::{PerceptionParams, SimWorld};
-use super::metrics::{episode as episode_metrics, Aggregate, CandidateGamma, Ci95, Counterfactual};
-use super::run::{run, seen_statistics, Method, MethodSpec, RunOptions, RunRecord};
-use super::world::{
+use crate::agent::{PerceptionParams, SimWorld};
+use crate::metrics::{episode as episode_metrics, Aggregate, CandidateGamma, Ci95, Counterfactual};
+use crate::run::{run, seen_statistics, Method, MethodSpec, RunOptions, RunRecord};
+use crate::world::{
     generate_episodes, generate_house, load_connectivity_dir, load_r2r, Episode, HouseParams,
 };
 
@@ -243,7 +243,7 @@ pub fn successes(suite: &Suite, rec: &RunRecord) -> Vec<f64> {
         .collect()
 }
 
-fn per_episode(suite: &Suite, rec: &RunRecord) -> Vec<super::metrics::EpisodeMetrics> {
+fn per_episode(suite: &Suite, rec: &RunRecord) -> Vec<crate::metrics::EpisodeMetrics> {
     let _ = suite;
     rec.episodes
         .iter()

@@ -6,7 +6,7 @@
 
 use std::collections::BTreeMap;
 
-use cgpi_host::plot::{escape, LineChart, ScatterPlot, Series};
+use cgpi_sim::plot::{escape, LineChart, ScatterPlot, Series};
 
 /// A tiny XML-ish checker: every tag closes in order, attribute quotes pair
 /// up, `&` only starts the five predefined entities, and text holds no raw

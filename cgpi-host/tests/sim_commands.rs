@@ -1,0 +1,83 @@
+//! The simulator's commands (`cgpi demo`, `cgpi eval`) produce what they
+//! promise: tables, JSON, plots and a replayable step log.
+
+use std::process::Command;
+
+fn cgpi(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_cgpi"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn demo_writes_a_replayable_log_a_summary_and_plots() {
+    let dir = std::env::temp_dir().join(format!("cgpi-demo-test-{}", std::process::id()));
+    let o = cgpi(&[
+        "demo",
+        "--episodes",
+        "30",
+        "--seed",
+        "3",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("| frozen |") && out.contains("| cgpi |"),
+        "{out}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["rows"].as_array().unwrap().len(), 2);
+    for svg in ["running_success.svg", "credit_vs_progress.svg"] {
+        let text = std::fs::read_to_string(dir.join(svg)).unwrap();
+        assert!(
+            text.starts_with("<svg") && text.trim_end().ends_with("</svg>"),
+            "{svg}"
+        );
+    }
+    let log = dir.join("cgpi.steplog");
+    let r = cgpi(&["replay", log.to_str().unwrap(), "--check"]);
+    assert!(
+        r.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&r.stdout),
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert!(String::from_utf8_lossy(&r.stdout).contains("identical"));
+    // The log carries oracle progress, so the replay can report CPC.
+    assert!(String::from_utf8_lossy(&r.stdout).contains("CPC "));
+}
+
+#[test]
+fn eval_runs_on_matterport_format_files_and_reports_json() {
+    let data = concat!(env!("CARGO_MANIFEST_DIR"), "/../cgpi-sim/tests/data/world");
+    let episodes = format!("{data}/tiny_r2r.json");
+    let o = cgpi(&[
+        "eval",
+        "--connectivity",
+        data,
+        "--episodes",
+        &episodes,
+        "--seeds",
+        "1,2",
+        "--methods",
+        "frozen,cgpi",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(
+        rows.iter()
+            .map(|r| r["method"].as_str().unwrap())
+            .collect::<Vec<_>>(),
+        ["frozen", "cgpi"]
+    );
+    assert_eq!(rows[0]["seeds"].as_array().unwrap().len(), 2);
+    let bad = cgpi(&["eval", "--methods", "cgpi,nonsense"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("nonsense"));
+}
