@@ -172,19 +172,32 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
     /// one proposal, its verification, retention or rollback, then insertion
     /// into the verification memory.
     pub fn observe(&mut self, outcome: &Outcome) -> Result<UpdateReport, ObserveError> {
+        self.observe_verified(outcome).map(|(report, _)| report)
+    }
+
+    /// [`Adapter::observe`], also handing back the candidate `(phi+, omega+)`
+    /// it proposed and verified (`method.md` §3–§4): `Some` exactly when the
+    /// report's outcome is a proposal, retained or rolled back (a rolled-back
+    /// candidate may be non-finite), `None` when the proposal was skipped.
+    /// Score a step under it with [`Params::policy`].
+    #[allow(clippy::type_complexity)]
+    pub fn observe_verified(
+        &mut self,
+        outcome: &Outcome,
+    ) -> Result<(UpdateReport, Option<RetainedState<F, H>>), ObserveError> {
         let candidates = self
             .pending
             .as_deref()
             .ok_or(ObserveError::NoPendingDecision)?;
         let (kind, grounded) = validate_outcome(candidates, outcome)?;
         // All checks passed: from here on nothing can fail.
-        let (report, verdict) = self.assess(
+        let (report, proposed) = self.assess(
             candidates,
             usize::from(outcome.action),
             kind,
             grounded.as_ref(),
         );
-        if let Some(candidate) = verdict {
+        if let (UpdateOutcome::Retained, Some(candidate)) = (report.outcome, proposed) {
             self.retained = candidate;
         }
         if report.inserted {
@@ -199,11 +212,12 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             ..report.canonical()
         };
         self.counters.record(&report);
-        Ok(report)
+        Ok((report, proposed))
     }
 
     /// Everything `observe` computes, without writing: the report (memory
-    /// length still before insertion) and the candidate to retain, if any.
+    /// length still before insertion) and the proposed candidate, if any
+    /// (retained only when the report says so).
     fn assess(
         &self,
         candidates: &[Candidate<F>],
@@ -297,7 +311,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             }
             Err(reason) => {
                 report.outcome = UpdateOutcome::RolledBack(reason);
-                (report, None)
+                (report, Some(candidate))
             }
         }
     }

@@ -41,11 +41,15 @@
 //!
 //! **One module per concern, named after the paper.**
 //! [`step`] (the input and its validation), [`reranker`] (`r_phi`, §1),
-//! [`policy`] (`pi0`, `pit`, drift, §1), [`credit`] (§2), [`proposal`] (gate,
-//! loss and gradient, §3), [`optim`] (SGD and Adam, §3), [`memory`] (the
+//! `policy` (`pi0`, `pit`, drift, §1), [`credit`] (§2), `proposal` (gate,
+//! loss and gradient, §3), `optim` (SGD and Adam, §3), [`memory`] (the
 //! verification memory and `J`, §4), [`retention`] (the ordered
 //! retain/rollback rules, §4), [`report`] (§6), [`adapter`] (the loop and the
-//! protocols of §5) and [`state`] (export, import, digest).
+//! protocols of §5) and [`state`] (export, import, digest). `policy`,
+//! `proposal` and `optim` are private: outside the loop, a step is scored
+//! under any parameters with [`Params::policy`] (a [`StepPolicy`]), the
+//! candidate `phi+` a step verified comes from [`Adapter::observe_verified`],
+//! and [`RetainedState::step`] is one optimiser step.
 //!
 //! **Retention is assignment, rollback is doing nothing.** A proposal is
 //! computed into a fresh `(phi+, omega+)` value from a borrowed snapshot of
@@ -111,9 +115,10 @@ pub mod adapter;
 pub mod config;
 pub mod credit;
 pub mod memory;
-pub mod optim;
-pub mod policy;
-pub mod proposal;
+pub(crate) mod optim;
+pub(crate) mod policy;
+mod probe;
+pub(crate) mod proposal;
 pub mod report;
 pub mod reranker;
 pub mod retention;
@@ -122,6 +127,9 @@ pub mod state;
 pub mod step;
 pub mod wire;
 
+#[cfg(test)]
+mod gradient_tests;
+
 pub use adapter::{Adapter, RetainedState, Scores};
 pub use config::{
     Ablation, Config, ConfigError, ConfigField, EvidenceStats, Optimizer, Protocol, SignalVariant,
@@ -129,6 +137,7 @@ pub use config::{
 pub use credit::CreditKind;
 pub use memory::{MemoryCandidate, MemoryEntry, VerificationMemory};
 pub use optim::OptimizerState;
+pub use probe::StepPolicy;
 pub use proposal::SkipReason;
 pub use report::{Counters, UpdateOutcome, UpdateReport};
 pub use reranker::Params;

@@ -10,7 +10,7 @@ use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
-use crate::policy::{evaluate, PolicyEval};
+use crate::policy::PolicyEval;
 use crate::reranker::Params;
 
 /// Why no candidate was proposed (`method.md` §6). The gate checks them in
@@ -54,21 +54,6 @@ pub fn gate(enabled: bool, credit: f32, drift: f32, config: &Config) -> Result<(
         return Err(SkipReason::Disabled);
     }
     Ok(())
-}
-
-/// `L(phi)` of paper Eq. 6 for a state given as `(z0_j, f_j)` pairs.
-pub fn loss<'a, const N: usize, const F: usize, const H: usize>(
-    params: &Params<F, H>,
-    config: &Config,
-    candidates: impl Iterator<Item = (f32, &'a SVector<f32, F>)>,
-    action: usize,
-    clipped_credit: f32,
-) -> f32 {
-    let ev: PolicyEval<N, H> = evaluate(params, config.alpha, candidates);
-    let log_pa = ev.log_pit().get(action).copied().unwrap_or(f32::NAN);
-    -clipped_credit * log_pa
-        + config.lambda_kl * ev.drift
-        + config.lambda_reg * params.squared_norm()
 }
 
 /// `dL/dphi` (`method.md` §3), given the policy evaluated at `params`:

@@ -7,7 +7,7 @@ mod common;
 
 use cgpi_core::{
     Ablation, Adapter, Candidate, CandidateKind, Config, DecideError, ObserveError, Optimizer,
-    Outcome, Protocol, SignalVariant, UpdateOutcome,
+    Outcome, Params, Protocol, SignalVariant, UpdateOutcome,
 };
 use common::{random_outcome, random_step, retained_bits, Rng};
 use proptest::prelude::*;
@@ -47,10 +47,14 @@ fn lively(seed: u64, variant: u8, protocol: Protocol) -> Config {
     }
 }
 
-fn softmax_bits(z: &[f32]) -> Vec<u32> {
-    let mut out = vec![0.0f32; z.len()];
-    cgpi_core::policy::log_softmax(z, &mut out);
-    out.iter().map(|&l| libm::expf(l).to_bits()).collect()
+/// `pi0` of a step, through the public scoring view with a zero reranker.
+fn softmax_bits(step: &[Candidate<F>]) -> Vec<u32> {
+    let policy = Params::<F, H>::zeros().policy::<N>(1.0, step).unwrap();
+    policy
+        .log_pi0()
+        .iter()
+        .map(|&l| libm::expf(l).to_bits())
+        .collect()
 }
 
 proptest! {
@@ -65,7 +69,7 @@ proptest! {
         let z0: Vec<f32> = step.iter().map(|c| c.base_logit).collect();
         let s = adapter.decide(&step).unwrap();
         prop_assert_eq!(s.logits.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), z0.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
-        prop_assert_eq!(s.probs.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), softmax_bits(&z0));
+        prop_assert_eq!(s.probs.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), softmax_bits(&step));
         prop_assert_eq!(s.drift, 0.0);
     }
 

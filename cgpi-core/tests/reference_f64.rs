@@ -81,8 +81,8 @@
 
 use std::collections::VecDeque;
 
-use cgpi_core::optim::OptimizerState;
 use cgpi_core::reranker::Params;
+use cgpi_core::OptimizerState;
 use cgpi_core::{
     Ablation, Adapter, Candidate, Config, CreditKind, EvidenceStats, Optimizer, Outcome, Protocol,
     RetainedState, RollbackReason, SignalVariant, SkipReason, UpdateOutcome,

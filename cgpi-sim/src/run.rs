@@ -9,8 +9,6 @@
 //! PRNG seeded by `(seed, i, t)`, so every method meets the same noise at the
 //! same point of the stream, and a run reproduces exactly.
 
-use cgpi_core::optim::optimizer_step;
-use cgpi_core::policy::evaluate;
 use cgpi_core::{
     Adapter, Candidate, CandidateKind, Config, CreditKind, EvidenceStats, Outcome, Params, Scores,
     UpdateOutcome, UpdateReport, K,
@@ -262,7 +260,7 @@ fn run_inner(
                     (j, None)
                 }
                 Policy::Cgpi(a) => {
-                    let before = (**a).clone();
+                    let before = *a.retained();
                     let s = a
                         .decide(&cands)
                         .unwrap_or_else(|e| panic!("simulator produced an invalid step: {e}"));
@@ -299,7 +297,7 @@ fn run_inner(
             let progress_m = g.geodesic(u, ep.goal) - g.geodesic(v, ep.goal);
             if let (Policy::Cgpi(a), Some(before)) = (&mut policy, before) {
                 let o = Outcome::moved(j as u8, e);
-                let r = a.observe(&o).unwrap_or_else(|e| panic!("{e}"));
+                let (r, plus) = a.observe_verified(&o).unwrap_or_else(|e| panic!("{e}"));
                 let oracle = Oracle {
                     progress: progress_m,
                     distance_to_goal: g.geodesic(v, ep.goal),
@@ -316,22 +314,15 @@ fn run_inner(
                         UpdateOutcome::RolledBack(cgpi_core::RollbackReason::NonFinite)
                     )
                 {
-                    if let Some(plus) = candidate_params(&before, &cands, j, r.clipped_credit) {
+                    if let Some(plus) = plus {
                         let mut visited = trace.nodes.clone();
                         visited.push(v);
                         let seed = mix(opts.seed ^ 0xC0FF, i as u64, u64::from(t));
-                        let alpha = before.config().alpha;
-                        let p_t = rollout(
-                            world,
-                            v,
-                            ep.goal,
-                            &visited,
-                            &before.retained().params,
-                            alpha,
-                            opts,
-                            seed,
-                        );
-                        let p_plus = rollout(world, v, ep.goal, &visited, &plus, alpha, opts, seed);
+                        let alpha = a.config().alpha;
+                        let p_t =
+                            rollout(world, v, ep.goal, &visited, &before.params, alpha, opts, seed);
+                        let p_plus =
+                            rollout(world, v, ep.goal, &visited, &plus.params, alpha, opts, seed);
                         record.counterfactual.push(CounterfactualSample {
                             gamma: p_plus - p_t,
                             retained: r.outcome == UpdateOutcome::Retained,
@@ -349,34 +340,6 @@ fn run_inner(
     }
     record.summary = record.summary.finish();
     record
-}
-
-/// The candidate `phi+` the adapter computed for this step (`method.md` §3),
-/// recomputed bit for bit from the public pieces: the same gradient and the
-/// same optimiser step from the same retained state.
-pub fn candidate_params(
-    before: &SimAdapter,
-    cands: &[cgpi_core::Candidate<F>],
-    action: usize,
-    clipped_credit: f32,
-) -> Option<Params<F, 8>> {
-    let cfg = before.config();
-    let r = before.retained();
-    let ev = evaluate::<N, F, 8>(
-        &r.params,
-        cfg.alpha,
-        cands.iter().map(|c| (c.base_logit, &c.features)),
-    );
-    let grad = cgpi_core::proposal::gradient(
-        &r.params,
-        &ev,
-        cfg,
-        cands.iter().map(|c| &c.features),
-        action,
-        clipped_credit,
-    );
-    let (plus, omega) = optimizer_step(&cfg.optimizer, &r.params, &r.optimizer, &grad);
-    (plus.is_finite() && omega.is_finite()).then_some(plus)
 }
 
 /// Metres of geodesic progress in `H` steps under fixed parameters (adaptation paused).
@@ -397,12 +360,10 @@ fn rollout(
     for h in 0..opts.horizon {
         let mut rng = SimRng::new(mix(seed, 0x0F, u64::from(h)));
         let (cands, truth) = make_step(world, u, goal, &visited, &opts.perception, &mut rng);
-        let ev = evaluate::<N, F, 8>(
-            params,
-            alpha,
-            cands.iter().map(|c| (c.base_logit, &c.features)),
-        );
-        let j = argmax(ev.log_pit());
+        let policy = params
+            .policy::<N>(alpha, &cands)
+            .unwrap_or_else(|e| panic!("simulator produced an invalid step: {e}"));
+        let j = argmax(policy.log_pit());
         match truth.targets[j] {
             Some(v) if cands[j].kind == CandidateKind::Move => {
                 u = v;

@@ -6,9 +6,7 @@
 //! core's reranker, policy and optimiser, so the only difference from CGPI is
 //! the learning signal and the absence of verification.
 
-use cgpi_core::optim::optimizer_step;
-use cgpi_core::policy::evaluate;
-use cgpi_core::{Candidate, Config, OptimizerState, Params};
+use cgpi_core::{Candidate, Config, OptimizerState, Params, RetainedState, StepPolicy};
 
 /// Tent on the reranker `r_phi` of `method.md` §1.
 #[derive(Clone, Debug)]
@@ -33,41 +31,38 @@ impl<const N: usize, const F: usize, const H: usize> Tent<N, F, H> {
         *self = Self::new(self.config);
     }
 
+    fn policy(&self, candidates: &[Candidate<F>]) -> StepPolicy<N, H> {
+        self.params
+            .policy::<N>(self.config.alpha, candidates)
+            .unwrap_or_else(|e| panic!("simulator produced an invalid step: {e}"))
+    }
+
     /// The adapted probabilities for a step under the current parameters.
     pub fn probs(&self, candidates: &[Candidate<F>]) -> Vec<f32> {
-        let ev = evaluate::<N, F, H>(
-            &self.params,
-            self.config.alpha,
-            candidates.iter().map(|c| (c.base_logit, &c.features)),
-        );
-        ev.log_pit().iter().map(|&l| libm::expf(l)).collect()
+        let policy = self.policy(candidates);
+        policy.log_pit().iter().map(|&l| libm::expf(l)).collect()
     }
 
     /// One step on the entropy `H(pit) = -sum_j p_j log p_j` of this state:
     /// `dH/dzt_j = -p_j (log p_j + H)`, then through `alpha tanh(r)` and the MLP.
     pub fn adapt(&mut self, candidates: &[Candidate<F>]) {
-        let alpha = self.config.alpha;
-        let ev = evaluate::<N, F, H>(
-            &self.params,
-            alpha,
-            candidates.iter().map(|c| (c.base_logit, &c.features)),
-        );
-        let entropy: f32 = ev.log_pit().iter().map(|&l| -libm::expf(l) * l).sum();
-        let mut grad = Params::<F, H>::zeros();
-        for (j, c) in candidates.iter().enumerate().take(ev.n) {
-            let lp = ev.log_pit[j];
-            let p = libm::expf(lp);
-            let dz = -p * (lp + entropy);
-            let t = ev.tanh_r[j];
-            let dr = dz * alpha * (1.0 - t * t);
-            self.params
-                .accumulate_gradient(&c.features, &ev.forward[j], dr, &mut grad);
-        }
+        let policy = self.policy(candidates);
+        let log_pit = policy.log_pit();
+        let entropy: f32 = log_pit.iter().map(|&l| -libm::expf(l) * l).sum();
+        let dz: Vec<f32> = log_pit
+            .iter()
+            .map(|&lp| -libm::expf(lp) * (lp + entropy))
+            .collect();
+        let mut grad = policy.logit_gradient(&self.params, candidates, &dz);
         grad.add_scaled(2.0 * self.config.lambda_reg, &self.params);
-        let (p, o) = optimizer_step(&self.config.optimizer, &self.params, &self.optimizer, &grad);
-        if p.is_finite() && o.is_finite() {
-            self.params = p;
-            self.optimizer = o;
+        let state = RetainedState {
+            params: self.params,
+            optimizer: self.optimizer,
+        };
+        let next = state.step(&self.config.optimizer, &grad);
+        if next.params.is_finite() && next.optimizer.is_finite() {
+            self.params = next.params;
+            self.optimizer = next.optimizer;
         }
     }
 }

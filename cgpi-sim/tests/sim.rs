@@ -1,11 +1,10 @@
 //! The closed-loop simulator: seeded runs reproduce exactly, the
-//! counterfactual probe leaves the main run untouched, its `phi+` is the
-//! core's own.
+//! counterfactual probe leaves the main run untouched.
 
-use cgpi_core::{Config, Outcome, UpdateOutcome};
-use cgpi_sim::agent::{grounded, make_step, PerceptionParams, SimRng, SimWorld};
+use cgpi_core::Config;
+use cgpi_sim::agent::PerceptionParams;
 use cgpi_sim::eval::{builtin_suite, suite_config};
-use cgpi_sim::run::{candidate_params, run, Method, MethodSpec, RunOptions, SimAdapter};
+use cgpi_sim::run::{run, Method, MethodSpec, RunOptions};
 
 fn opts(seed: u64, horizon: u32) -> RunOptions {
     RunOptions {
@@ -69,50 +68,4 @@ fn the_counterfactual_probe_leaves_the_main_run_untouched() {
         serde_json::to_string(&without.summary).unwrap()
     );
     assert_eq!(with.credit_progress.len(), without.credit_progress.len());
-}
-
-#[test]
-fn the_probe_recomputes_the_cores_own_candidate() {
-    let suite = builtin_suite(7, 30, &PerceptionParams::default());
-    let o = opts(7, 0);
-    let Method::Cgpi(cfg) = cgpi_spec(&suite, &o).method else {
-        unreachable!()
-    };
-    let mut adapter = SimAdapter::new(cfg).unwrap();
-    let world: &SimWorld = &suite.worlds[0];
-    let (mut checked, mut rng) = (0, SimRng::new(1));
-    for (_, ep) in suite.stream.iter().filter(|(w, _)| *w == 0) {
-        adapter.begin_episode();
-        let mut u = ep.start;
-        let mut visited = vec![u];
-        for _ in 0..ep.step_cap {
-            let (cands, truth) = make_step(world, u, ep.goal, &visited, &o.perception, &mut rng);
-            let before = adapter.clone();
-            let s = adapter.decide(&cands).unwrap();
-            let j = s
-                .probs
-                .iter()
-                .enumerate()
-                .fold((0, -1.0), |b, (i, &p)| if p > b.1 { (i, p) } else { b })
-                .0;
-            let Some(v) = truth.targets[j] else { break };
-            let e = grounded(
-                truth.progress[j],
-                visited.contains(&v),
-                &o.perception,
-                &mut rng,
-            );
-            let r = adapter.observe(&Outcome::moved(j as u8, e)).unwrap();
-            if r.outcome == UpdateOutcome::Retained {
-                let plus = candidate_params(&before, &cands, j, r.clipped_credit).unwrap();
-                let bits =
-                    |p: &cgpi_core::Params<8, 8>| p.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(&plus), bits(&adapter.retained().params));
-                checked += 1;
-            }
-            u = v;
-            visited.push(v);
-        }
-    }
-    assert!(checked > 0, "no retention to check");
 }
