@@ -18,6 +18,7 @@
 use std::fmt;
 
 use serde::Serialize;
+use statrs::distribution::{ContinuousCDF, StudentsT};
 
 /// The R2R success radius, metres: success iff NE `<` this (strictly).
 pub const SUCCESS_RADIUS_M: f64 = 3.0;
@@ -256,21 +257,12 @@ impl Counterfactual {
     }
 }
 
-/// Two-sided 95% Student's t quantiles `t_{0.975, df}` for `df = 1..=30`.
-const T975: [f64; 30] = [
-    12.706205, 4.302653, 3.182446, 2.776445, 2.570582, 2.446912, 2.364624, 2.306004, 2.262157,
-    2.228139, 2.200985, 2.178813, 2.160369, 2.144787, 2.131450, 2.119905, 2.109816, 2.100922,
-    2.093024, 2.085963, 2.079614, 2.073873, 2.068658, 2.063899, 2.059539, 2.055529, 2.051831,
-    2.048407, 2.045230, 2.042272,
-];
-
-/// `t_{0.975, df}`: the table for `df <= 30`, the normal 1.96 above; NaN for
-/// `df = 0`.
+/// `t_{0.975, df}`, the two-sided 95% Student's t quantile (from `statrs`);
+/// NaN for `df = 0`.
 pub fn t975(df: usize) -> f64 {
-    match df {
-        0 => f64::NAN,
-        1..=30 => T975[df - 1],
-        _ => 1.96,
+    match StudentsT::new(0.0, 1.0, df as f64) {
+        Ok(t) if df > 0 => t.inverse_cdf(0.975),
+        _ => f64::NAN,
     }
 }
 

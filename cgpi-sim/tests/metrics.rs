@@ -225,8 +225,9 @@ fn mean_ci95_by_hand() {
     let xs: Vec<f64> = (0..40).map(|i| (i % 2) as f64).collect();
     let (m, h) = mean_ci95(&xs);
     assert_close(m, 0.5);
-    let expect = 1.96 * (10.0f64 / 39.0).sqrt() / 40f64.sqrt();
-    assert!(close(h, expect, 1e-12), "{h} vs {expect}");
+    // t_{0.975, 39} = 2.0227 (published, four decimals).
+    let expect = 2.0227 * (10.0f64 / 39.0).sqrt() / 40f64.sqrt();
+    assert!(close(h, expect, 1e-4), "{h} vs {expect}");
     // n < 2.
     let (m, h) = mean_ci95(&[4.0]);
     assert_eq!(m, 4.0);
@@ -235,18 +236,27 @@ fn mean_ci95_by_hand() {
     assert!(m.is_nan() && h.is_nan());
 }
 
+/// `t_{0.975, df}` against published two-sided 95% quantiles (NIST/SEMATECH
+/// e-Handbook of Statistical Methods, table 1.3.6.7.2, three decimals).
 #[test]
-fn t_table_edges() {
+fn t_quantiles_match_published_values() {
     assert!(t975(0).is_nan());
-    assert_eq!(t975(1), 12.706205);
-    assert_eq!(t975(3), 3.182446);
-    assert_eq!(t975(10), 2.228139);
-    assert_eq!(t975(30), 2.042272);
-    assert_eq!(t975(31), 1.96);
-    // Decreasing towards the normal quantile.
-    for df in 1..31 {
-        assert!(t975(df) > t975(df + 1), "df {df}");
+    for (df, published) in [
+        (1, 12.706),
+        (2, 4.303),
+        (3, 3.182),
+        (10, 2.228),
+        (30, 2.042),
+        (39, 2.023),
+        (40, 2.021),
+        (60, 2.000),
+        (100, 1.984),
+    ] {
+        let t = t975(df);
+        assert!((t - published).abs() < 6e-4, "df {df}: {t} vs {published}");
     }
+    // The normal quantile 1.959964 is the limit.
+    assert!((t975(100_000) - 1.959964).abs() < 1e-4);
 }
 
 #[test]
