@@ -168,8 +168,14 @@ pub fn demo(
     drop(log);
 
     let rows = vec![
-        MethodRow::of("frozen".into(), vec![score(&suite, seed, &frozen_rec)]),
-        MethodRow::of("cgpi".into(), vec![score(&suite, seed, &cgpi_rec)]),
+        MethodRow::of(
+            "frozen".into(),
+            vec![score(&suite, seed, &frozen_rec).map_err(|e| e.to_string())?],
+        ),
+        MethodRow::of(
+            "cgpi".into(),
+            vec![score(&suite, seed, &cgpi_rec).map_err(|e| e.to_string())?],
+        ),
     ];
     println!("\n{}", render_tables(&rows));
 
@@ -351,6 +357,7 @@ pub fn sweep(
             for &seed in seeds {
                 let (suite, opts, cfg) =
                     builtin_setup(seed, episodes, perception, Config::default(), 0);
+                suite.check_not_empty().map_err(|e| e.to_string())?;
                 let f = run(
                     &suite.worlds,
                     &suite.stream,
@@ -452,7 +459,12 @@ pub fn tune(episodes: usize, seeds: &[u64]) -> Result<(), String> {
                         },
                         &opts,
                     );
-                    spl.push(score(&suite, seed, &rec).nav.spl);
+                    spl.push(
+                        score(&suite, seed, &rec)
+                            .map_err(|e| e.to_string())?
+                            .nav
+                            .spl,
+                    );
                     progress.inc(1);
                 }
                 let ci = Ci95::of(&spl);

@@ -81,3 +81,20 @@ fn eval_runs_on_matterport_format_files_and_reports_json() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("nonsense"));
 }
+
+#[test]
+fn an_empty_suite_is_an_error_not_a_panic() {
+    let dir = std::env::temp_dir().join(format!("cgpi-demo-empty-{}", std::process::id()));
+    for args in [
+        vec!["demo", "--episodes", "0", "--out", dir.to_str().unwrap()],
+        vec!["eval", "--count", "0"],
+        vec!["sweep", "--episodes", "0"],
+        vec!["tune", "--episodes", "0"],
+    ] {
+        let o = cgpi(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("the suite is empty"), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}

@@ -255,8 +255,41 @@ fn per_episode(suite: &Suite, rec: &RunRecord) -> Vec<crate::metrics::EpisodeMet
         .collect()
 }
 
-/// Scores one run.
-pub fn score(suite: &Suite, seed: u64, rec: &RunRecord) -> SeedResult {
+/// A run with no scorable episode: an empty suite (`--episodes 0`, a limit
+/// of 0, or a file whose episodes are all unusable) has no SR or SPL.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct EmptySuite {
+    /// The suite's name.
+    pub suite: String,
+}
+
+impl std::fmt::Display for EmptySuite {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}: no episode to score (the suite is empty; ask for at least one episode)",
+            self.suite
+        )
+    }
+}
+
+impl std::error::Error for EmptySuite {}
+
+impl Suite {
+    /// [`EmptySuite`] when the stream has no episode.
+    pub fn check_not_empty(&self) -> Result<(), EmptySuite> {
+        if self.stream.is_empty() {
+            Err(EmptySuite {
+                suite: self.name.clone(),
+            })
+        } else {
+            Ok(())
+        }
+    }
+}
+
+/// Scores one run; [`EmptySuite`] when it has no scorable episode.
+pub fn score(suite: &Suite, seed: u64, rec: &RunRecord) -> Result<SeedResult, EmptySuite> {
     let eps = per_episode(suite, rec);
     let cf: Vec<CandidateGamma> = rec
         .counterfactual
@@ -266,16 +299,18 @@ pub fn score(suite: &Suite, seed: u64, rec: &RunRecord) -> SeedResult {
             retained: c.retained,
         })
         .collect();
-    SeedResult {
+    let nav = Aggregate::of(&eps).ok_or_else(|| EmptySuite {
+        suite: suite.name.clone(),
+    })?;
+    Ok(SeedResult {
         seed,
-        nav: Aggregate::of(&eps)
-            .unwrap_or_else(|| Aggregate::of(&[]).unwrap_or_else(|| panic!("empty suite"))),
+        nav,
         counterfactual: Counterfactual::of(&cf),
         cpc: rec.summary.cpc,
         wur: rec.summary.wur,
         pd: rec.summary.policy_drift,
         rr: rec.summary.retention_rate,
-    }
+    })
 }
 
 /// One method over seeds.
@@ -349,7 +384,7 @@ pub fn evaluate(
                 .entry(i)
                 .or_insert_with(|| (spec.name.clone(), Vec::new()))
                 .1
-                .push(score(&suite, seed, &rec));
+                .push(score(&suite, seed, &rec).map_err(|e| e.to_string())?);
             progress();
         }
     }

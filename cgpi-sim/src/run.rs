@@ -319,8 +319,16 @@ fn run_inner(
                         visited.push(v);
                         let seed = mix(opts.seed ^ 0xC0FF, i as u64, u64::from(t));
                         let alpha = a.config().alpha;
-                        let p_t =
-                            rollout(world, v, ep.goal, &visited, &before.params, alpha, opts, seed);
+                        let p_t = rollout(
+                            world,
+                            v,
+                            ep.goal,
+                            &visited,
+                            &before.params,
+                            alpha,
+                            opts,
+                            seed,
+                        );
                         let p_plus =
                             rollout(world, v, ep.goal, &visited, &plus.params, alpha, opts, seed);
                         record.counterfactual.push(CounterfactualSample {
