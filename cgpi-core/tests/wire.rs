@@ -897,6 +897,8 @@ fn max_request_frame_is_exactly_what_the_device_accepts() {
         .map(|&b| acc.push(b).map(|f| format!("{f:?}")))
         .collect();
     assert!(eight[8].as_deref().is_some_and(|f| f.contains("Oversize")));
+}
+
 /// A device that has booted (a fresh service) answers every request but
 /// `Hello` with `NoSession`, carrying the request's `seq`, applies nothing
 /// and caches nothing; `Hello` opens the session and reports the boot
