@@ -408,18 +408,21 @@ pub struct JsonHeader {
     pub writer: String,
 }
 
+/// Lowercase hex of `bytes` (the `hex` crate).
 pub fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
+    ::hex::encode(bytes)
 }
 
+/// Bytes of a hex string (the `hex` crate: any character, ASCII or not, is
+/// an error naming its position, never a panic).
 pub fn unhex(s: &str) -> Result<Vec<u8>, String> {
-    if !s.len().is_multiple_of(2) {
-        return Err("odd number of hex digits".into());
-    }
-    (0..s.len())
-        .step_by(2)
-        .map(|i| u8::from_str_radix(&s[i..i + 2], 16).map_err(|e| format!("hex at {i}: {e}")))
-        .collect()
+    ::hex::decode(s).map_err(|e| match e {
+        ::hex::FromHexError::InvalidHexCharacter { c, index } => {
+            format!("{c:?} at character {index} is not a hex digit")
+        }
+        ::hex::FromHexError::OddLength => "odd number of hex digits".into(),
+        other => other.to_string(),
+    })
 }
 
 impl From<&LogHeader> for JsonHeader {

@@ -44,7 +44,7 @@ enum Command {
     Sweep(SweepArgs),
     /// The grid search that chose CGPI's defaults, on tuning worlds only.
     Tune {
-        #[arg(long, default_value_t = 120)]
+        #[arg(long, default_value_t = 120, value_parser = positive)]
         episodes: usize,
         /// Tuning seeds (disjoint from the evaluation seeds 1..=5).
         #[arg(long, value_delimiter = ',', default_value = "101,102,103")]
@@ -92,7 +92,7 @@ enum Command {
 #[derive(Args)]
 struct DemoArgs {
     /// Number of episodes in the stream.
-    #[arg(long, default_value_t = 300)]
+    #[arg(long, default_value_t = 300, value_parser = positive)]
     episodes: usize,
     /// Seed of the worlds, episodes and noise.
     #[arg(long, default_value_t = 1)]
@@ -117,7 +117,7 @@ struct EvalArgs {
     #[arg(long, requires = "connectivity")]
     episodes: Option<PathBuf>,
     /// Episodes per seed (built-in worlds) or at most this many R2R episodes.
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, value_parser = positive)]
     count: usize,
     /// Methods to run (default: all): frozen, tent, cgpi-direct, cgpi, signal-absolute-hypothesis,
     /// signal-grounded-evidence, signal-relative-hypothesis, no-movement-credit, no-stop-credit,
@@ -137,7 +137,7 @@ struct EvalArgs {
 
 #[derive(Args)]
 struct SweepArgs {
-    #[arg(long, default_value_t = 150)]
+    #[arg(long, default_value_t = 150, value_parser = positive)]
     episodes: usize,
     #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
     seeds: Vec<u64>,
@@ -210,6 +210,15 @@ struct BridgeArgs {
     /// new steps are appended to the same log.
     #[arg(long, value_name = "LOG")]
     resume: Option<PathBuf>,
+}
+
+/// A count that must be at least 1 (an empty episode suite has no result).
+fn positive(s: &str) -> std::result::Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
 }
 
 /// A failure with its exit status.
@@ -353,7 +362,7 @@ fn replay_on_device(args: &ReplayArgs, log: &StepLog) -> Result<()> {
             Some(p) => p.clone(),
             None => cgpi_host::qemu::find_firmware("cgpi-fw").map_err(|e| Failure(2, e))?,
         };
-        let q = cgpi_host::qemu::Qemu::boot_on_pty(&elf);
+        let q = cgpi_host::qemu::Qemu::try_boot_on_pty(&elf).map_err(|e| Failure(2, e))?;
         let pty = q.pty.clone();
         _qemu = Some(q);
         pty

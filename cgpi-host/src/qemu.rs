@@ -62,8 +62,15 @@ pub fn find_firmware(bin: &str) -> Result<PathBuf, String> {
     }
 }
 
-/// Fails with a clear message when `qemu-system-arm` is missing.
+/// Panics with a clear message when `qemu-system-arm` is missing (tests).
 pub fn require_qemu() {
+    if let Err(e) = qemu_available() {
+        panic!("{e}");
+    }
+}
+
+/// An error with a clear message when `qemu-system-arm` is missing.
+pub fn qemu_available() -> Result<(), String> {
     let ok = Command::new("qemu-system-arm")
         .arg("--version")
         .stdout(Stdio::null())
@@ -71,7 +78,11 @@ pub fn require_qemu() {
         .status()
         .map(|s| s.success())
         .unwrap_or(false);
-    assert!(ok, "qemu-system-arm is not installed; .ci/setup.sh installs it (apt-get install qemu-system-arm)");
+    if ok {
+        Ok(())
+    } else {
+        Err("qemu-system-arm is not installed; .ci/setup.sh installs it (apt-get install qemu-system-arm)".into())
+    }
 }
 
 fn qemu_command(elf: &Path) -> Command {
@@ -110,20 +121,29 @@ pub struct Qemu {
 }
 
 impl Qemu {
-    /// Boots `elf` with UART0 on a fresh pty.
+    /// Boots `elf` with UART0 on a fresh pty; panics on failure (tests).
     pub fn boot_on_pty(elf: &Path) -> Qemu {
-        require_qemu();
+        match Self::try_boot_on_pty(elf) {
+            Ok(q) => q,
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    /// Boots `elf` with UART0 on a fresh pty (what `cgpi replay --qemu` calls).
+    pub fn try_boot_on_pty(elf: &Path) -> Result<Qemu, String> {
+        qemu_available()?;
         let mut child = qemu_command(elf)
             .args(["-serial", "pty"])
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
-            .expect("spawn qemu-system-arm");
+            .map_err(|e| format!("cannot start qemu-system-arm: {e}"))?;
         // QEMU announces the pty on stdout; the firmware logs on stderr.
         let (tx, rx) = mpsc::channel();
-        let stdout = child.stdout.take().expect("piped stdout");
-        let stderr = child.stderr.take().expect("piped stderr");
+        let (Some(stdout), Some(stderr)) = (child.stdout.take(), child.stderr.take()) else {
+            return Err("QEMU's output is not piped".into());
+        };
         let tx2 = tx.clone();
         std::thread::spawn(move || forward(stdout, tx));
         std::thread::spawn(move || forward(stderr, tx2));
@@ -143,19 +163,19 @@ impl Qemu {
                 Err(e) => {
                     let _ = child.kill();
                     let status = child.wait().ok();
-                    panic!(
+                    return Err(format!(
                         "QEMU did not report its pty ({e:?}); exit status {status:?}; it printed:\n{}\n(is {} a QEMU-board build? .ci/fw-build.sh fw --release)",
                         seen.join("\n"),
                         elf.display()
-                    );
+                    ));
                 }
             }
         };
-        Qemu {
+        Ok(Qemu {
             child,
             pty,
             log: rx,
-        }
+        })
     }
 
     /// True while the process runs.
