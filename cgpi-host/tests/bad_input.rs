@@ -148,7 +148,9 @@ fn every_command_refuses_malformed_input_with_a_message_and_exit_2() {
         );
     }
 
-    // Bad JSON for import: not JSON, a non-ASCII state blob, odd hex, a
+    // Bad JSON for import: not JSON, a non-ASCII state blob (even length, a
+    // character boundary inside a byte pair: the old hand-written unhex
+    // panicked there), odd hex, a
     // header only, wrong feature counts, missing file.
     let exported = cgpi(&["export", &good_log], "");
     assert_eq!(exported.status.code(), Some(0));
@@ -162,7 +164,7 @@ fn every_command_refuses_malformed_input_with_a_message_and_exit_2() {
     };
     let mut bad_jsons: Vec<String> = vec![
         "{not json".into(),
-        [with_state("é0"), lines[1].clone()].join("\n"),
+        [with_state("0é0"), lines[1].clone()].join("\n"),
         [with_state("abc"), lines[1].clone()].join("\n"),
         [with_state("zz"), lines[1].clone()].join("\n"),
         lines[1].clone(),
