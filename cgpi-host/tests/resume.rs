@@ -1,0 +1,146 @@
+//! `cgpi bridge --resume LOG` (issue 9 item 2): a bridge that dies in the
+//! middle of a session (a decision pending) and is started again with
+//! `--resume` brings the device to the log's last state before it accepts
+//! anything, appends to the same log, and the client's answers are those of
+//! one uninterrupted session. Here on the virtual device, whose state dies
+//! with the bridge process: only the log can bring it back.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::{Command, Output, Stdio};
+
+fn bridge(args: &[&str], input: &str) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+        .arg("bridge")
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run cgpi bridge");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    let o = child.wait_with_output().unwrap();
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cgpi-resume-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// The requests of step `i` (the client's choices do not depend on the
+/// answers here, so a list of lines is the whole client).
+fn step_lines(i: usize) -> Vec<String> {
+    let mut v = Vec::new();
+    if i % 20 == 0 {
+        v.push(r#"{"op":"begin_episode"}"#.to_string());
+    }
+    let z = (i % 7) as f32 * 0.4 - 1.0;
+    let f = (i % 5) as f32 * 0.25 - 0.5;
+    v.push(format!(
+        r#"{{"id":{i},"op":"decide","candidates":[{{"kind":"move","z0":{z},"features":[{f},0.5,-0.25,0,1,0,0,0.125],"evidence":[0.5,0,-0.5,0.25]}},{{"kind":"move","z0":0.2,"features":[0,{f},0,0,0,0.5,0,0],"evidence":[-0.5,0.25,0,0.5]}},{{"kind":"stop","z0":-0.5,"features":[0,0,0,0,0,0,0,0],"evidence":[0.75,0.5,0.5,0]}}]}}"#
+    ));
+    let action = i % 3;
+    if action == 2 {
+        v.push(format!(r#"{{"id":{i},"op":"observe","action":2}}"#));
+    } else {
+        v.push(format!(
+            r#"{{"id":{i},"op":"observe","action":{action},"grounded":[{f},0.25,-0.5,0.75]}}"#
+        ));
+    }
+    v
+}
+
+fn lines(from: usize, to: usize) -> Vec<String> {
+    (from..to).flat_map(step_lines).collect()
+}
+
+#[test]
+fn a_resumed_bridge_answers_as_one_uninterrupted_session() {
+    const STEPS: usize = 300;
+    const CRASH: usize = 170;
+    let all = lines(0, STEPS).join("\n") + "\n{\"op\":\"digest\"}\n";
+    let one = bridge(
+        &["--virtual", "--log", tmp("one.log").to_str().unwrap()],
+        &all,
+    );
+    let expected: Vec<String> = String::from_utf8(one.stdout)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+
+    // First run: up to step CRASH, then a decide that is never observed.
+    let log = tmp("resumed.log");
+    let mut first = lines(0, CRASH);
+    let pending_decide = step_lines(CRASH)
+        .into_iter()
+        .find(|l| l.contains("decide"))
+        .unwrap();
+    first.push(pending_decide);
+    let a = bridge(
+        &[
+            "--virtual",
+            "--log",
+            log.to_str().unwrap(),
+            "--checkpoint-every",
+            "32",
+        ],
+        &(first.join("\n") + "\n"),
+    );
+    let mut got: Vec<String> = String::from_utf8(a.stdout)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    // The client asks its unanswered decision again after the restart.
+    got.pop();
+    let b = bridge(
+        &[
+            "--virtual",
+            "--resume",
+            log.to_str().unwrap(),
+            "--checkpoint-every",
+            "32",
+        ],
+        &(lines(CRASH, STEPS).join("\n") + "\n{\"op\":\"digest\"}\n"),
+    );
+    let err = String::from_utf8_lossy(&b.stderr);
+    assert!(err.contains("resumed"), "{err}");
+    assert!(err.contains("re-sent 10 step(s)"), "{err}");
+    got.extend(
+        String::from_utf8(b.stdout)
+            .unwrap()
+            .lines()
+            .map(String::from),
+    );
+    assert_eq!(got.len(), expected.len());
+    for (i, (g, e)) in got.iter().zip(&expected).enumerate() {
+        assert_eq!(g, e, "answer {i}");
+    }
+
+    // One log, with checkpoints, that replays bit for bit.
+    let read = cgpi_host::steplog::StepLog::read(&log).unwrap();
+    assert_eq!(read.steps.len(), STEPS);
+    assert_eq!(read.checkpoints.len(), CRASH / 32 + (STEPS - CRASH) / 32);
+    let replay = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+        .args(["replay", log.to_str().unwrap(), "--check"])
+        .output()
+        .unwrap();
+    assert!(
+        replay.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+}
