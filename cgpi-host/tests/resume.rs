@@ -43,7 +43,7 @@ fn tmp(name: &str) -> PathBuf {
 /// answers here, so a list of lines is the whole client).
 fn step_lines(i: usize) -> Vec<String> {
     let mut v = Vec::new();
-    if i % 20 == 0 {
+    if i.is_multiple_of(20) {
         v.push(r#"{"op":"begin_episode"}"#.to_string());
     }
     let z = (i % 7) as f32 * 0.4 - 1.0;
