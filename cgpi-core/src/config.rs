@@ -19,6 +19,7 @@ use crate::step::K;
 
 /// Proposal signal of `method.md` §2 (paper Table 5).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[serde(rename_all = "snake_case")]
 pub enum SignalVariant {
     /// `mean_k nrm(h_a)_k`: pre-action hypothesis, no reference.
     AbsoluteHypothesis,
@@ -32,6 +33,7 @@ pub enum SignalVariant {
 
 /// Adaptation protocol of `method.md` §5.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[serde(rename_all = "snake_case")]
 pub enum Protocol {
     /// `phi`, `omega` and the verification memory persist across episodes.
     Continual,

@@ -13,6 +13,7 @@ use crate::step::{Candidate, CandidateKind, Evidence, K};
 
 /// Which credit an executed action produced.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[serde(rename_all = "snake_case")]
 pub enum CreditKind {
     /// Movement credit (§2 table), gated by `movement_credit`.
     Movement,

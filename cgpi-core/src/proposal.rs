@@ -17,6 +17,7 @@ use crate::reranker::Params;
 /// the order of §3: `WeakCredit`, `Drifted`, then `Disabled`. (The variant
 /// order is the wire encoding and stays as it is.)
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[serde(rename_all = "snake_case")]
 pub enum SkipReason {
     /// The credit kind of the executed action is switched off (ablation).
     Disabled,

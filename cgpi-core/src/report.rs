@@ -12,6 +12,7 @@ use crate::retention::RollbackReason;
 
 /// What became of the interaction's proposal.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[serde(rename_all = "snake_case")]
 pub enum UpdateOutcome {
     /// No candidate was proposed.
     Skipped(SkipReason),

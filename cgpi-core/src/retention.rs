@@ -10,6 +10,7 @@ use crate::config::Config;
 
 /// Why a proposed candidate was rolled back (`method.md` §4, §6).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[serde(rename_all = "snake_case")]
 pub enum RollbackReason {
     /// A parameter or optimiser moment of the candidate is NaN or infinite.
     NonFinite,

@@ -18,6 +18,7 @@ pub type Evidence = [f32; K];
 
 /// A candidate is a move to a neighbouring viewpoint or STOP (`method.md` §1).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[serde(rename_all = "snake_case")]
 pub enum CandidateKind {
     Move,
     Stop,

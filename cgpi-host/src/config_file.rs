@@ -16,7 +16,7 @@ use serde::Deserialize;
 pub struct FileConfig {
     pub seed: Option<u64>,
     pub alpha: Option<f32>,
-    pub signal: Option<Signal>,
+    pub signal: Option<SignalVariant>,
     pub kappa: Option<f32>,
     pub a_max: Option<f32>,
     pub delta_a: Option<f32>,
@@ -25,26 +25,10 @@ pub struct FileConfig {
     pub lambda_kl: Option<f32>,
     pub lambda_reg: Option<f32>,
     pub warmup: Option<u16>,
-    pub protocol: Option<ProtocolName>,
+    pub protocol: Option<Protocol>,
     pub evidence: Option<EvidenceSection>,
     pub optimizer: Option<OptimizerSection>,
     pub ablation: Option<AblationSection>,
-}
-
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Signal {
-    AbsoluteHypothesis,
-    GroundedEvidence,
-    RelativeHypothesis,
-    Cgpi,
-}
-
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ProtocolName {
-    Continual,
-    EpisodeReset,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -103,18 +87,10 @@ impl FileConfig {
             seed, alpha, kappa, a_max, delta_a, delta_kl, delta_keep, lambda_kl, lambda_reg, warmup
         );
         if let Some(s) = self.signal {
-            c.signal = match s {
-                Signal::AbsoluteHypothesis => SignalVariant::AbsoluteHypothesis,
-                Signal::GroundedEvidence => SignalVariant::GroundedEvidence,
-                Signal::RelativeHypothesis => SignalVariant::RelativeHypothesis,
-                Signal::Cgpi => SignalVariant::Cgpi,
-            };
+            c.signal = s;
         }
         if let Some(p) = self.protocol {
-            c.protocol = match p {
-                ProtocolName::Continual => Protocol::Continual,
-                ProtocolName::EpisodeReset => Protocol::EpisodeReset,
-            };
+            c.protocol = p;
         }
         if let Some(e) = &self.evidence {
             if let Some(mu) = e.mu {

@@ -114,31 +114,9 @@ pub mod jf32_4_opt {
     }
 }
 
-/// `"move"` or `"stop"`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum JsonKind {
-    Move,
-    Stop,
-}
-
-impl From<CandidateKind> for JsonKind {
-    fn from(k: CandidateKind) -> Self {
-        match k {
-            CandidateKind::Move => JsonKind::Move,
-            CandidateKind::Stop => JsonKind::Stop,
-        }
-    }
-}
-
-impl From<JsonKind> for CandidateKind {
-    fn from(k: JsonKind) -> Self {
-        match k {
-            JsonKind::Move => CandidateKind::Move,
-            JsonKind::Stop => CandidateKind::Stop,
-        }
-    }
-}
+/// A candidate's kind, `"move"` or `"stop"`: the core's [`CandidateKind`]
+/// (its serde spelling is snake case).
+pub type JsonKind = CandidateKind;
 
 /// One candidate.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -234,29 +212,28 @@ pub struct JsonReport {
     pub memory_len: u16,
 }
 
-fn skip_name(r: SkipReason) -> &'static str {
-    match r {
-        SkipReason::Disabled => "disabled",
-        SkipReason::WeakCredit => "weak_credit",
-        SkipReason::Drifted => "drifted",
+/// The serde (snake case) name of a unit variant of a core enum.
+fn snake_name<T: Serialize>(x: &T) -> String {
+    match serde_json::to_value(x) {
+        Ok(serde_json::Value::String(s)) => s,
+        _ => format!("{:?}", serde_json::to_value(x).ok()),
     }
 }
 
-fn rollback_name(r: RollbackReason) -> &'static str {
-    match r {
-        RollbackReason::NonFinite => "non_finite",
-        RollbackReason::Warmup => "warmup",
-        RollbackReason::Verification => "verification",
-        RollbackReason::CandidateKl => "candidate_kl",
-    }
+fn skip_name(r: SkipReason) -> String {
+    snake_name(&r)
+}
+
+fn rollback_name(r: RollbackReason) -> String {
+    snake_name(&r)
 }
 
 impl From<&UpdateReport> for JsonReport {
     fn from(r: &UpdateReport) -> Self {
         let (outcome, reason) = match r.outcome {
             UpdateOutcome::Retained => ("retained", None),
-            UpdateOutcome::RolledBack(x) => ("rolled_back", Some(rollback_name(x).to_string())),
-            UpdateOutcome::Skipped(x) => ("skipped", Some(skip_name(x).to_string())),
+            UpdateOutcome::RolledBack(x) => ("rolled_back", Some(rollback_name(x))),
+            UpdateOutcome::Skipped(x) => ("skipped", Some(skip_name(x))),
         };
         JsonReport {
             credit_kind: match r.credit_kind {
