@@ -137,7 +137,7 @@ pub struct JsonCandidate {
 impl From<&LogCandidate> for JsonCandidate {
     fn from(c: &LogCandidate) -> Self {
         JsonCandidate {
-            kind: c.kind.into(),
+            kind: c.kind,
             z0: c.base_logit,
             features: c.features.clone(),
             evidence: c.evidence,
@@ -148,7 +148,7 @@ impl From<&LogCandidate> for JsonCandidate {
 impl From<&JsonCandidate> for LogCandidate {
     fn from(c: &JsonCandidate) -> Self {
         LogCandidate {
-            kind: c.kind.into(),
+            kind: c.kind,
             base_logit: c.z0,
             features: c.features.clone(),
             evidence: c.evidence,
