@@ -646,6 +646,7 @@ fn info(device: PathBuf, baud: u32, json: bool) -> Result<()> {
             "protocol": info.protocol, "firmware": info.firmware, "dims": info.dims,
             "max_request_frame": info.max_request_frame, "max_response_frame": info.max_response_frame,
             "config_digest": format!("{:016x}", info.config_digest), "state_digest": format!("{:016x}", info.state_digest),
+            "boot": info.boot,
             "stats": {
                 "frames_ok": stats.frames_ok, "frames_bad": stats.frames_bad, "duplicates": stats.duplicates,
                 "errors_by_code": stats.errors, "decisions": stats.decisions, "observations": stats.observations,
@@ -655,8 +656,8 @@ fn info(device: PathBuf, baud: u32, json: bool) -> Result<()> {
         println!("{v}");
     } else {
         println!(
-            "{port}: CGPI device, protocol {}, firmware {:?}",
-            info.protocol, info.firmware
+            "{port}: CGPI device, protocol {}, firmware {:?}, boot {}",
+            info.protocol, info.firmware, info.boot
         );
         println!(
             "dims [N, F, H, K, M] = {:?}; frames up to {} B in, {} B out",

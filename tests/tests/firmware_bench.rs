@@ -3,13 +3,10 @@
 //! the firmware and the reference profiles, having exercised every
 //! rollback reason.
 
-#[path = "../../cgpi-fw/src/stream.rs"]
-mod stream;
-
 use std::time::Duration;
 
 use cgpi_core::{Adapter, Candidate};
-use stream::{lively_config, Stream};
+use cgpi_tests::stream::{lively_config, Stream};
 
 /// Same constants as `cgpi-fw/src/bin/bench.rs`.
 const STREAM_STEPS: u32 = 400;

@@ -4,9 +4,6 @@
 //! bit-identical to the in-process core, and every malformed input must get
 //! its error response while the device keeps serving with its state intact.
 
-#[path = "../../cgpi-fw/src/stream.rs"]
-mod stream;
-
 use std::time::Duration;
 
 use cgpi_core::wire::{
@@ -17,7 +14,7 @@ use cgpi_core::{
     UpdateOutcome,
 };
 use cgpi_host::link::{Link, LinkError as HostError, LinkOptions, SerialTransport};
-use stream::{lively_config, Stream};
+use cgpi_tests::stream::{lively_config, Stream};
 
 const N: usize = 8;
 const F: usize = 8;

@@ -115,6 +115,14 @@ fn serve<
         ticks += board::ticks() - t0;
         answered
     };
+    // A session first: a device answers everything but Hello with NoSession until then.
+    let _ = send(
+        service,
+        RequestBody::Hello {
+            protocol: cgpi_core::wire::PROTOCOL_VERSION,
+        },
+        &mut seq,
+    );
     let _ = send(service, RequestBody::Configure(lively_config()), &mut seq);
     for i in 0..STREAM_STEPS {
         if i % 12 == 0 {
