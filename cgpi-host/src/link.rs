@@ -3,8 +3,10 @@
 //!
 //! Owns: sequence numbers, per-request timeouts, retries that reuse the
 //! sequence number (the device answers a repeat from its cache, so a retry
-//! is never applied twice), resynchronisation after garbage, the handshake
-//! and a typed error for every failure. Must not touch: the method; results
+//! is never applied twice), resynchronisation after garbage, the handshake,
+//! reboot detection (a device without a session answers `NoSession`, which
+//! becomes [`LinkError::Rebooted`]; what to do then is the
+//! [`crate::engine::Recorder`]'s) and a typed error for every failure. Must not touch: the method; results
 //! are whatever the device computed.
 
 use std::fmt;
