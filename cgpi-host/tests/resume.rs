@@ -144,3 +144,58 @@ fn a_resumed_bridge_answers_as_one_uninterrupted_session() {
         String::from_utf8_lossy(&replay.stderr)
     );
 }
+
+/// The checkpoint record kind: a step body starts with its `begin_episode`
+/// flag (a postcard bool, 0 or 1), a checkpoint body with 2; a reader keeps
+/// them apart and refuses a checkpoint that names another step count.
+#[test]
+fn checkpoint_records_are_told_apart_by_their_first_byte() {
+    use cgpi_host::steplog::{Checkpoint, LogError, LogHeader, LogWriter, StepRecord, LOG_VERSION};
+    let header = LogHeader {
+        version: LOG_VERSION,
+        dims: [8, 8, 8, 4, 32],
+        config: cgpi_core::Config::default(),
+        initial_state: vec![1, 2, 3],
+        writer: "test".into(),
+    };
+    let step = StepRecord {
+        begin_episode: true,
+        candidates: Vec::new(),
+        outcome: cgpi_core::Outcome::stopped(0),
+        scores: None,
+        report: None,
+        oracle: None,
+    };
+    let write = |claimed: u64| {
+        let mut w = LogWriter::new(Vec::new(), &header).unwrap();
+        w.step(&step).unwrap();
+        w.checkpoint(&Checkpoint {
+            steps: claimed,
+            digest: 7,
+            state: vec![9; 5],
+        })
+        .unwrap();
+        w.step(&step).unwrap();
+        w.into_inner()
+    };
+    let bytes = write(1);
+    // magic, header record, then the records: len | body | crc.
+    let mut pos = 8;
+    let mut firsts = Vec::new();
+    while pos < bytes.len() {
+        let len = u32::from_le_bytes(bytes[pos..pos + 4].try_into().unwrap()) as usize;
+        firsts.push(bytes[pos + 4]);
+        pos += 4 + len + 4;
+    }
+    assert_eq!(&firsts[1..], &[1, 2, 1]);
+    let log = cgpi_host::steplog::StepLog::parse(&bytes).unwrap();
+    assert_eq!(log.steps.len(), 2);
+    assert_eq!(log.checkpoints.len(), 1);
+    assert_eq!(log.complete_len, bytes.len() as u64);
+    let (cp, since) = log.last_checkpoint();
+    assert_eq!((cp.steps, cp.state, since.len()), (1, vec![9; 5], 1));
+    match cgpi_host::steplog::StepLog::parse(&write(5)) {
+        Err(LogError::Decode { index: 2, .. }) => {}
+        other => panic!("{other:?}"),
+    }
+}
