@@ -760,6 +760,7 @@ fn merged_or_damaged_frames_never_answer_with_a_seq() {
     ];
     for (name, bytes) in cases {
         let mut svc = Service::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
+        open_session(&mut svc, 1);
         let before = svc.adapter().digest();
         let r = call(&mut svc, &bytes);
         assert_eq!(r.seq, None, "{name}: {r:?}");

@@ -114,31 +114,9 @@ pub mod jf32_4_opt {
     }
 }
 
-/// `"move"` or `"stop"`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum JsonKind {
-    Move,
-    Stop,
-}
-
-impl From<CandidateKind> for JsonKind {
-    fn from(k: CandidateKind) -> Self {
-        match k {
-            CandidateKind::Move => JsonKind::Move,
-            CandidateKind::Stop => JsonKind::Stop,
-        }
-    }
-}
-
-impl From<JsonKind> for CandidateKind {
-    fn from(k: JsonKind) -> Self {
-        match k {
-            JsonKind::Move => CandidateKind::Move,
-            JsonKind::Stop => CandidateKind::Stop,
-        }
-    }
-}
+/// A candidate's kind, `"move"` or `"stop"`: the core's [`CandidateKind`]
+/// (its serde spelling is snake case).
+pub type JsonKind = CandidateKind;
 
 /// One candidate.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -159,7 +137,7 @@ pub struct JsonCandidate {
 impl From<&LogCandidate> for JsonCandidate {
     fn from(c: &LogCandidate) -> Self {
         JsonCandidate {
-            kind: c.kind.into(),
+            kind: c.kind,
             z0: c.base_logit,
             features: c.features.clone(),
             evidence: c.evidence,
@@ -170,7 +148,7 @@ impl From<&LogCandidate> for JsonCandidate {
 impl From<&JsonCandidate> for LogCandidate {
     fn from(c: &JsonCandidate) -> Self {
         LogCandidate {
-            kind: c.kind.into(),
+            kind: c.kind,
             base_logit: c.z0,
             features: c.features.clone(),
             evidence: c.evidence,
@@ -234,29 +212,28 @@ pub struct JsonReport {
     pub memory_len: u16,
 }
 
-fn skip_name(r: SkipReason) -> &'static str {
-    match r {
-        SkipReason::Disabled => "disabled",
-        SkipReason::WeakCredit => "weak_credit",
-        SkipReason::Drifted => "drifted",
+/// The serde (snake case) name of a unit variant of a core enum.
+fn snake_name<T: Serialize>(x: &T) -> String {
+    match serde_json::to_value(x) {
+        Ok(serde_json::Value::String(s)) => s,
+        _ => format!("{:?}", serde_json::to_value(x).ok()),
     }
 }
 
-fn rollback_name(r: RollbackReason) -> &'static str {
-    match r {
-        RollbackReason::NonFinite => "non_finite",
-        RollbackReason::Warmup => "warmup",
-        RollbackReason::Verification => "verification",
-        RollbackReason::CandidateKl => "candidate_kl",
-    }
+fn skip_name(r: SkipReason) -> String {
+    snake_name(&r)
+}
+
+fn rollback_name(r: RollbackReason) -> String {
+    snake_name(&r)
 }
 
 impl From<&UpdateReport> for JsonReport {
     fn from(r: &UpdateReport) -> Self {
         let (outcome, reason) = match r.outcome {
             UpdateOutcome::Retained => ("retained", None),
-            UpdateOutcome::RolledBack(x) => ("rolled_back", Some(rollback_name(x).to_string())),
-            UpdateOutcome::Skipped(x) => ("skipped", Some(skip_name(x).to_string())),
+            UpdateOutcome::RolledBack(x) => ("rolled_back", Some(rollback_name(x))),
+            UpdateOutcome::Skipped(x) => ("skipped", Some(skip_name(x))),
         };
         JsonReport {
             credit_kind: match r.credit_kind {
@@ -408,18 +385,21 @@ pub struct JsonHeader {
     pub writer: String,
 }
 
+/// Lowercase hex of `bytes` (the `hex` crate).
 pub fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
+    ::hex::encode(bytes)
 }
 
+/// Bytes of a hex string (the `hex` crate: any character, ASCII or not, is
+/// an error naming its position, never a panic).
 pub fn unhex(s: &str) -> Result<Vec<u8>, String> {
-    if !s.len().is_multiple_of(2) {
-        return Err("odd number of hex digits".into());
-    }
-    (0..s.len())
-        .step_by(2)
-        .map(|i| u8::from_str_radix(&s[i..i + 2], 16).map_err(|e| format!("hex at {i}: {e}")))
-        .collect()
+    ::hex::decode(s).map_err(|e| match e {
+        ::hex::FromHexError::InvalidHexCharacter { c, index } => {
+            format!("{c:?} at character {index} is not a hex digit")
+        }
+        ::hex::FromHexError::OddLength => "odd number of hex digits".into(),
+        other => other.to_string(),
+    })
 }
 
 impl From<&LogHeader> for JsonHeader {
