@@ -152,6 +152,7 @@ const TANH_A1: f32 = 4.893_524_6e-3;
 const TANH_A3: f32 = 6.372_619_3e-4;
 const TANH_A5: f32 = 1.485_722_4e-5;
 const TANH_A7: f32 = 5.122_297e-8;
+#[allow(clippy::excessive_precision)] // Eigen's literal, kept as published
 const TANH_A9: f32 = -8.604_671_5e-11;
 const TANH_A11: f32 = 2.000_188e-13;
 const TANH_A13: f32 = -2.760_768_5e-16;
@@ -163,7 +164,9 @@ const TANH_B6: f32 = 1.198_258_4e-6;
 /// `tanh x`.
 #[inline]
 pub fn tanh(x: f32) -> f32 {
-    // Saturate (NaN fails both comparisons and stays NaN).
+    // Saturate (NaN fails both comparisons and stays NaN). Spelled out rather
+    // than `f32::clamp`: the comparisons are part of the numerics.
+    #[allow(clippy::manual_clamp)]
     let c = if x > TANH_CLAMP {
         TANH_CLAMP
     } else if x < -TANH_CLAMP {
