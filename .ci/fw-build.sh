@@ -3,6 +3,9 @@
 #
 #   .ci/fw-build.sh core              no_std build of cgpi-core (the library alone)
 #   .ci/fw-build.sh fw [cargo args]   the firmware crate (cgpi-fw), e.g. --release
+#   .ci/fw-build.sh fw-rustc [args]   `cargo rustc` on the firmware; $FW_RUSTC_FLAGS
+#                                     reach the final crate only (.ci/panic-never.sh)
+#   .ci/fw-build.sh fw-clippy [args]  `cargo clippy` on the firmware
 #
 # Path A: the rustup target is installed (`rustup target add thumbv7em-none-eabihf`)
 #         -> plain stable cargo.
@@ -17,16 +20,21 @@ target=thumbv7em-none-eabihf
 what=${1:-}
 shift || true
 
+tail=()
+[ -n "${FW_RUSTC_FLAGS:-}" ] && [ "$what" = fw-rustc ] && read -r -a tail <<<"-- $FW_RUSTC_FLAGS"
+
 case "$what" in
   core) dir="$root"; args=(build -p cgpi-core --target "$target" "$@") ;;
   fw)   dir="$root/cgpi-fw"; args=(build "$@") ;;
-  *) echo "usage: $0 core|fw [cargo args]" >&2; exit 2 ;;
+  fw-rustc)  dir="$root/cgpi-fw"; args=(rustc "$@") ;;
+  fw-clippy) dir="$root/cgpi-fw"; args=(clippy "$@") ;;
+  *) echo "usage: $0 core|fw|fw-rustc|fw-clippy [cargo args]" >&2; exit 2 ;;
 esac
 
 if command -v rustup >/dev/null 2>&1 && rustup target list --installed 2>/dev/null | grep -x "$target" >/dev/null; then
   echo "fw-build: rustup target $target is installed: stable cargo" >&2
   tdir="$dir/target"
-  (cd "$dir" && cargo "${args[@]}" --target-dir "$tdir" >&2)
+  (cd "$dir" && cargo "${args[@]}" --target-dir "$tdir" "${tail[@]}" >&2)
 else
   if [ ! -x /usr/bin/rustc ] || [ ! -x /usr/bin/cargo ] || [ ! -f /usr/lib/rustlib/src/rust/library/Cargo.lock ]; then
     echo "fw-build: no rustup target $target and no Debian build-std toolchain." >&2
@@ -57,6 +65,6 @@ else
   # A separate target directory: the two toolchains would invalidate each other's artifacts.
   tdir="$dir/target/build-std"
   (cd "$dir" && RUSTC=/usr/bin/rustc RUSTDOC=/usr/bin/rustdoc RUSTC_BOOTSTRAP=1 \
-      /usr/bin/cargo "${args[@]}" --target-dir "$tdir" -Z build-std=core >&2)
+      /usr/bin/cargo "${args[@]}" --target-dir "$tdir" -Z build-std=core "${tail[@]}" >&2)
 fi
 echo "$tdir/$target"

@@ -97,7 +97,9 @@ pub fn evaluate<'a, const N: usize, const F: usize, const H: usize>(
         *zt = z0 + alpha * *t;
         ev.n += 1;
     }
-    let n = ev.n;
+    // `min(N)`: no more than N pairs were zipped; it lets the optimiser see
+    // that the slices below are in bounds (panic-never build, issue 9).
+    let n = ev.n.min(N);
     log_softmax(&base[..n], &mut ev.log_pi0[..n]);
     log_softmax(&ev.logits[..n], &mut ev.log_pit[..n]);
     ev.drift = drift(&ev.log_pit[..n], &ev.log_pi0[..n]);
@@ -117,6 +119,7 @@ pub fn log_prob<'a, const N: usize, const F: usize, const H: usize>(
         *zt = z0 + alpha * libm::tanhf(params.forward(f).r);
         n += 1;
     }
+    let n = n.min(N);
     let mut log_pit = [0.0f32; N];
     log_softmax(&logits[..n], &mut log_pit[..n]);
     log_pit.get(action).copied().unwrap_or(f32::NAN)

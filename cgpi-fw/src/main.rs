@@ -41,6 +41,8 @@ fn SysTick() {
     board::on_systick();
 }
 
+// `unsafe fn` because cortex-m-rt requires that signature; the body calls
+// only safe code.
 #[exception]
 unsafe fn DefaultHandler(irqn: i16) {
     board::on_irq(irqn);

@@ -100,15 +100,24 @@ pub enum Frame<'a> {
 
 /// Collects serial bytes into frames of at most `B` bytes, the delimiter
 /// included (the unit of [`max_frame_len`] and `Info::max_request_frame`):
-/// `B - 1` encoded bytes are kept, one more makes the frame `Oversize`.
+/// `B - 1` encoded bytes are read, one more makes the frame `Oversize`.
+///
+/// Bytes are COBS-decoded as they arrive (the `cobs` crate's decoder state
+/// machine), so the buffer holds decoded bytes only and the CRC is checked
+/// at the delimiter, before anything is parsed.
 ///
 /// Feed it any chunking of the byte stream. Empty frames (two delimiters in
 /// a row) are skipped, so a sender may start with a 0x00 to resynchronise.
 /// After a frame that is too long, everything up to the next 0x00 is dropped.
 #[derive(Debug)]
 pub struct FrameAccumulator<const B: usize> {
+    /// Decoded bytes of the current frame (never more than the encoded ones).
     buf: [u8; B],
+    /// Encoded bytes of the current frame.
+    raw: usize,
+    /// Decoded bytes in `buf`.
     len: usize,
+    cobs: cobs::DecoderState,
     overflowed: bool,
 }
 
@@ -122,55 +131,60 @@ impl<const B: usize> FrameAccumulator<B> {
     pub const fn new() -> Self {
         FrameAccumulator {
             buf: [0; B],
+            raw: 0,
             len: 0,
+            cobs: cobs::DecoderState::Idle,
             overflowed: false,
         }
     }
 
-    /// Bytes held for an incomplete frame.
+    /// Encoded bytes held for an incomplete frame.
     pub fn pending(&self) -> usize {
-        self.len
+        self.raw
     }
 
     /// Takes one byte; returns a frame when `byte` completes one.
     pub fn push(&mut self, byte: u8) -> Option<Frame<'_>> {
         if byte != DELIMITER {
             // Room for the delimiter: at most `B - 1` bytes before it.
-            let slot = if self.len + 1 < B {
-                self.buf.get_mut(self.len)
-            } else {
-                None
-            };
-            if let Some(slot) = slot {
-                *slot = byte;
-                self.len += 1;
-            } else {
+            if self.overflowed || self.raw + 1 >= B {
                 self.overflowed = true;
+                return None;
+            }
+            self.raw += 1;
+            // A non-zero byte never completes nor breaks a COBS block.
+            if let Ok(cobs::DecodeResult::DataContinue(b)) = self.cobs.feed(byte) {
+                if let Some(slot) = self.buf.get_mut(self.len) {
+                    *slot = b;
+                    self.len += 1;
+                }
             }
             return None;
         }
+        let raw = core::mem::replace(&mut self.raw, 0);
         let len = core::mem::replace(&mut self.len, 0);
         let overflowed = core::mem::replace(&mut self.overflowed, false);
-        if len == 0 && !overflowed {
+        let mut cobs = core::mem::replace(&mut self.cobs, cobs::DecoderState::Idle);
+        if raw == 0 && !overflowed {
             return None;
         }
+        let decoded = self.buf.get(..len).unwrap_or(&[]);
         if overflowed {
-            // The complete COBS blocks at the start of the frame, decoded in
-            // place (`InvalidFrame` reports how many bytes it wrote).
-            let raw = self.buf.get_mut(..len)?;
-            let n = match cobs::decode_in_place_report(raw) {
-                Ok(r) => r.dst_used,
-                Err(cobs::DecodeError::InvalidFrame { decoded_bytes }) => decoded_bytes,
-                Err(_) => 0,
-            };
+            // The bytes decoded so far: unverified, for diagnostics only.
             return Some(Frame::Bad {
                 error: LinkError::Oversize,
-                prefix: self.buf.get(..n).unwrap_or(&[]),
+                prefix: decoded,
             });
         }
-        match decode_frame(self.buf.get_mut(..len)?) {
-            Ok(body) => Some(Frame::Payload(body)),
-            Err(error) => Some(Frame::Bad { error, prefix: &[] }),
+        match cobs.feed(DELIMITER) {
+            Ok(cobs::DecodeResult::DataComplete) => match check_crc(decoded) {
+                Ok(body) => Some(Frame::Payload(body)),
+                Err(error) => Some(Frame::Bad { error, prefix: &[] }),
+            },
+            _ => Some(Frame::Bad {
+                error: LinkError::Cobs,
+                prefix: &[],
+            }),
         }
     }
 }

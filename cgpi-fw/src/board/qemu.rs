@@ -30,8 +30,10 @@ fn reg(offset: usize) -> *mut u32 {
 
 /// Enables UART0 and its RX wake-up interrupt.
 pub fn init() {
-    // SAFETY: UART0's registers are valid MMIO on this machine, and this
-    // firmware is their only user.
+    // SAFETY: BAUDDIV and CTRL are UART0 registers, valid MMIO on this
+    // machine, and this firmware is their only user; unmasking UART0's RX
+    // interrupt is sound because its handler (`on_irq`) only clears a flag
+    // and no critical section is active during init.
     unsafe {
         write_volatile(reg(BAUDDIV), SYSCLK_HZ / 115_200);
         write_volatile(reg(CTRL), CTRL_TX_RX_RXIRQ);
@@ -51,7 +53,9 @@ unsafe impl cortex_m::interrupt::InterruptNumber for Irq {
 
 /// One received byte, if any.
 pub fn read_byte() -> Option<u8> {
-    // SAFETY: see `init`.
+    // SAFETY: STATE and DATA are UART0 registers (valid, aligned MMIO on
+    // mps2-an386); reading DATA only pops the byte this loop consumes, and
+    // nothing else touches UART0.
     unsafe {
         if read_volatile(reg(STATE)) & STATE_RX_FULL != 0 {
             Some(read_volatile(reg(DATA)) as u8)
@@ -64,7 +68,8 @@ pub fn read_byte() -> Option<u8> {
 /// Sends `bytes`, waiting for room in the transmitter.
 pub fn write(bytes: &[u8]) {
     for &b in bytes {
-        // SAFETY: see `init`.
+        // SAFETY: STATE and DATA are UART0 registers (valid, aligned MMIO);
+        // DATA is written only once STATE says the transmitter has room.
         unsafe {
             while read_volatile(reg(STATE)) & STATE_TX_FULL != 0 {}
             write_volatile(reg(DATA), u32::from(b));
@@ -77,7 +82,7 @@ pub fn write(bytes: &[u8]) {
 /// wakes the core (a pending interrupt ends `wfi` even when masked).
 pub fn wait_for_event() {
     cortex_m::interrupt::free(|_| {
-        // SAFETY: see `init`.
+        // SAFETY: a read of UART0's STATE register (valid MMIO, no side effect).
         let rx_full = unsafe { read_volatile(reg(STATE)) } & STATE_RX_FULL != 0;
         if !rx_full {
             cortex_m::asm::wfi();
@@ -89,7 +94,8 @@ pub fn wait_for_event() {
 /// byte stays in DATA for `read_byte`).
 pub fn on_irq(irqn: i16) {
     if irqn == UART0_RX_IRQ {
-        // SAFETY: see `init`.
+        // SAFETY: writing 1 to INTCLEAR bit 1 (valid UART0 MMIO) only clears
+        // the RX interrupt flag; the byte stays in DATA.
         unsafe { write_volatile(reg(INTCLEAR), 1 << 1) };
     }
 }

@@ -1,0 +1,47 @@
+//! Bytes off the line into the device service (frame accumulator, CRC,
+//! decode, dispatch): never a panic, every response frame decodes, an
+//! answer to a frame no CRC verified never names a `seq`, and a link or
+//! handler error never changes the adapter.
+#![no_main]
+
+use cgpi_core::wire::frame::{self, Frame, FrameAccumulator};
+use cgpi_core::wire::*;
+use cgpi_core::{Adapter, Config};
+use libfuzzer_sys::fuzz_target;
+
+const N: usize = 8;
+const F: usize = 8;
+const H: usize = 8;
+const M: usize = 32;
+const RX: usize = request_frame_len::<N, F>();
+const TX: usize = response_frame_len::<N>();
+const S: usize = state_blob_len::<N, F, H, M>();
+
+fuzz_target!(|data: &[u8]| {
+    let Ok(adapter) = Adapter::<N, F, H, M>::new(Config::default()) else {
+        return;
+    };
+    let mut svc = Box::new(DeviceService::<N, F, H, M, RX, TX, S>::new(
+        adapter,
+        [0, 1, 0],
+    ));
+    // A twin accumulator says which frames were CRC-valid.
+    let mut acc = Box::new(FrameAccumulator::<RX>::new());
+    for &b in data {
+        let verified = acc.push(b).map(|f| matches!(f, Frame::Payload(_)));
+        let before = svc.adapter().digest();
+        let Some(resp) = svc.receive(b) else {
+            assert!(verified.is_none(), "a frame without an answer");
+            continue;
+        };
+        let mut raw = resp[..resp.len() - 1].to_vec();
+        let body = frame::decode_frame(&mut raw).expect("response frame");
+        let r: Response<N> = frame::decode(body).expect("response payload");
+        if verified == Some(false) {
+            assert_eq!(r.seq, None, "unverified bytes named a seq");
+        }
+        if let ResponseBody::Error(_) = r.body {
+            assert_eq!(svc.adapter().digest(), before, "an error changed the state");
+        }
+    }
+});
