@@ -59,13 +59,7 @@ fn profile<const N: usize, const F: usize, const H: usize, const M: usize>(
         }
     }
     let c = adapter.counters();
-    let per = |t: u64, k: u64| {
-        if k == 0 {
-            0
-        } else {
-            t * INSTRUCTIONS_PER_TICK / k
-        }
-    };
+    let per = |t: u64, k: u64| (t * INSTRUCTIONS_PER_TICK).checked_div(k).unwrap_or(0);
     board::log(format_args!(
         "bench {name} N={N} F={F} H={H} M={M}: steps {STREAM_STEPS}, mean instructions/step {}, decide {}, full step (proposal + verification over |V| = M) mean {} max {} over {full_steps} steps\n",
         per(all_ticks, u64::from(STREAM_STEPS)),

@@ -7,74 +7,68 @@
 //! byte, and a step takes tens of milliseconds at 16 MHz, so bytes that
 //! arrive meanwhile (a retry, the next request) are kept, not overrun.
 //!
-//! Registers per RM0390 (STM32F446 reference manual).
+//! Registers per RM0390 (STM32F446 reference manual), through the
+//! `stm32f4` peripheral access crate (feature `stm32f446`). QEMU's
+//! `netduinoplus2` machine (STM32F405: the same USART2 at `0x4000_4400`,
+//! IRQ 38) runs this binary unchanged, USART2 on its second serial port.
 
 use core::cell::RefCell;
-use core::ptr::{read_volatile, write_volatile};
 
 use cortex_m::interrupt::Mutex;
 use heapless::Deque;
+use stm32f4::stm32f446 as pac;
 
 /// Received bytes not yet read by the main loop (two largest request frames).
 static RX: Mutex<RefCell<Deque<u8, 1024>>> = Mutex::new(RefCell::new(Deque::new()));
 
-const RCC: usize = 0x4002_3800;
-const RCC_AHB1ENR: usize = RCC + 0x30;
-const RCC_APB1ENR: usize = RCC + 0x40;
-const GPIOA: usize = 0x4002_0000;
-const GPIOA_MODER: usize = GPIOA + 0x00;
-const GPIOA_AFRL: usize = GPIOA + 0x20;
-const USART2: usize = 0x4000_4400;
-const USART_SR: usize = USART2 + 0x00;
-const USART_DR: usize = USART2 + 0x04;
-const USART_BRR: usize = USART2 + 0x08;
-const USART_CR1: usize = USART2 + 0x0C;
-const SR_RXNE: u32 = 1 << 5;
-const SR_TXE: u32 = 1 << 7;
-/// UE | RXNEIE | TE | RE.
-const CR1_ENABLE: u32 = (1 << 13) | (1 << 5) | (1 << 3) | (1 << 2);
 /// 16 MHz / (16 * 115200) = 8.68: mantissa 8, fraction 11.
-const BRR_115200_AT_16MHZ: u32 = (8 << 4) | 11;
-/// USART2 global interrupt.
-const USART2_IRQ: u16 = 38;
+const BRR_MANTISSA: u16 = 8;
+const BRR_FRACTION: u8 = 11;
+
+fn usart2() -> &'static pac::usart1::RegisterBlock {
+    // SAFETY: `USART2::ptr()` is the peripheral's register block, valid MMIO
+    // for the whole program; this firmware is its only user, and the main
+    // loop (TX, reads of SR) and the interrupt (RX) touch disjoint effects
+    // (reading DR in `on_irq` only pops the received byte).
+    unsafe { &*pac::USART2::ptr() }
+}
 
 /// Board name reported in logs.
 pub const NAME: &str = "nucleo-f446re";
 
-fn rd(addr: usize) -> u32 {
-    // SAFETY: every address used here is a documented peripheral register.
-    unsafe { read_volatile(addr as *const u32) }
-}
-
-fn wr(addr: usize, value: u32) {
-    // SAFETY: as in `rd`; this firmware is the registers' only user.
-    unsafe { write_volatile(addr as *mut u32, value) }
-}
-
-#[derive(Clone, Copy)]
-struct Irq(u16);
-
-// SAFETY: 38 is USART2 on the STM32F446.
-unsafe impl cortex_m::interrupt::InterruptNumber for Irq {
-    fn number(self) -> u16 {
-        self.0
-    }
-}
-
 /// Clocks, pins and USART2.
 pub fn init() {
-    wr(RCC_AHB1ENR, rd(RCC_AHB1ENR) | 1);
-    wr(RCC_APB1ENR, rd(RCC_APB1ENR) | (1 << 17));
-    // PA2, PA3: alternate function 7.
-    wr(
-        GPIOA_MODER,
-        (rd(GPIOA_MODER) & !(0b1111 << 4)) | (0b1010 << 4),
-    );
-    wr(GPIOA_AFRL, (rd(GPIOA_AFRL) & !(0xFF << 8)) | (0x77 << 8));
-    wr(USART_BRR, BRR_115200_AT_16MHZ);
-    wr(USART_CR1, CR1_ENABLE);
-    // SAFETY: no critical section is active during init.
-    unsafe { cortex_m::peripheral::NVIC::unmask(Irq(USART2_IRQ)) };
+    // SAFETY: RCC and GPIOA are valid register blocks; at init nothing else
+    // runs, and only the USART2 clock and pins PA2/PA3 are changed.
+    let (rcc, gpioa) = unsafe { (&*pac::RCC::ptr(), &*pac::GPIOA::ptr()) };
+    rcc.ahb1enr().modify(|_, w| w.gpioaen().set_bit());
+    rcc.apb1enr().modify(|_, w| w.usart2en().set_bit());
+    // PA2 (TX), PA3 (RX): alternate function 7.
+    gpioa
+        .moder()
+        .modify(|_, w| w.moder2().alternate().moder3().alternate());
+    gpioa.afrl().modify(|_, w| w.afrl2().af7().afrl3().af7());
+    let usart = usart2();
+    usart.brr().write(|w| {
+        w.div_mantissa()
+            .set(BRR_MANTISSA)
+            .div_fraction()
+            .set(BRR_FRACTION)
+    });
+    usart.cr1().write(|w| {
+        w.ue()
+            .set_bit()
+            .rxneie()
+            .set_bit()
+            .te()
+            .set_bit()
+            .re()
+            .set_bit()
+    });
+    // SAFETY: unmasking USART2 is sound: its handler (`on_irq`) only moves
+    // bytes into the ring inside a critical section, and no critical section
+    // is active during init.
+    unsafe { cortex_m::peripheral::NVIC::unmask(pac::Interrupt::USART2) };
 }
 
 /// One received byte, if any.
@@ -85,8 +79,9 @@ pub fn read_byte() -> Option<u8> {
 /// Sends `bytes`.
 pub fn write(bytes: &[u8]) {
     for &b in bytes {
-        while rd(USART_SR) & SR_TXE == 0 {}
-        wr(USART_DR, u32::from(b));
+        let usart = usart2();
+        while usart.sr().read().txe().bit_is_clear() {}
+        usart.dr().write(|w| w.dr().set(u16::from(b)));
     }
 }
 
@@ -105,9 +100,10 @@ pub fn wait_for_event() {
 /// (reading DR clears RXNE and an overrun). A full ring drops the byte; the
 /// host's CRC and retry recover from that.
 pub fn on_irq(irqn: i16) {
-    if irqn == USART2_IRQ as i16 {
-        while rd(USART_SR) & SR_RXNE != 0 {
-            let byte = rd(USART_DR) as u8;
+    if irqn == pac::Interrupt::USART2 as i16 {
+        let usart = usart2();
+        while usart.sr().read().rxne().bit_is_set() {
+            let byte = usart.dr().read().dr().bits() as u8;
             cortex_m::interrupt::free(|cs| {
                 let _ = RX.borrow(cs).borrow_mut().push_back(byte);
             });
