@@ -25,7 +25,9 @@ FW_RUSTC_FLAGS="-C link-arg=--noinhibit-exec" \
   --features "$board panic-never" --bin cgpi-fw >"$log" 2>&1 || { cat "$log"; exit 1; }
 tdir=$(tail -n 1 "$log")
 bin="$tdir/release/cgpi-fw"
-if ! grep -q "cgpi_fw_panic_never" "$log"; then
+# (cargo hides the linker's complaint when the link "succeeds": read the
+# symbol table instead.)
+if ! llvm-objdump -t "$bin" | grep -q "UND.*cgpi_fw_panic_never"; then
   echo "panic-never ($board): linked; no panic path survives optimisation"
   exit 0
 fi

@@ -20,6 +20,8 @@ if ! { command -v rustup >/dev/null 2>&1 && rustup target list --installed 2>/de
   command -v ld.lld >/dev/null 2>&1 || need+=(lld)
 fi
 command -v size >/dev/null 2>&1 || need+=(binutils)
+# .ci/panic-never.sh names surviving panic call sites with llvm-objdump and llvm-addr2line.
+{ command -v llvm-objdump >/dev/null 2>&1 && command -v llvm-addr2line >/dev/null 2>&1; } || need+=(llvm)
 # The bridge's example client (cgpi-host/examples/bridge_client.py) is run by a test.
 command -v python3 >/dev/null 2>&1 || need+=(python3)
 

@@ -73,7 +73,9 @@ pub fn init() {
 
 /// One received byte, if any.
 pub fn read_byte() -> Option<u8> {
-    cortex_m::interrupt::free(|cs| RX.borrow(cs).borrow_mut().pop_front())
+    // `try_borrow_mut`: inside the critical section nothing else holds the
+    // ring, and the fallible form leaves no panic path (panic-never build).
+    cortex_m::interrupt::free(|cs| RX.borrow(cs).try_borrow_mut().ok()?.pop_front())
 }
 
 /// Sends `bytes`.
@@ -90,7 +92,7 @@ pub fn write(bytes: &[u8]) {
 /// interrupt ends `wfi` even when masked).
 pub fn wait_for_event() {
     cortex_m::interrupt::free(|cs| {
-        if RX.borrow(cs).borrow().is_empty() {
+        if RX.borrow(cs).try_borrow().is_ok_and(|rx| rx.is_empty()) {
             cortex_m::asm::wfi();
         }
     });
@@ -105,7 +107,9 @@ pub fn on_irq(irqn: i16) {
         while usart.sr().read().rxne().bit_is_set() {
             let byte = usart.dr().read().dr().bits() as u8;
             cortex_m::interrupt::free(|cs| {
-                let _ = RX.borrow(cs).borrow_mut().push_back(byte);
+                if let Ok(mut rx) = RX.borrow(cs).try_borrow_mut() {
+                    let _ = rx.push_back(byte);
+                }
             });
         }
     }
