@@ -2,7 +2,6 @@
 //!
 //! Run: `cargo run -p cgpi-core --example sizes`.
 
-use cgpi_core::profile::{FirmwareAdapter, ReferenceAdapter};
 use cgpi_core::{Adapter, Candidate, Config, MemoryEntry, Outcome, Params};
 use core::mem::size_of;
 
@@ -37,25 +36,16 @@ fn row<const N: usize, const F: usize, const H: usize, const M: usize>(name: &st
 }
 
 fn main() {
-    row::<16, 16, 16, 64>("reference");
-    row::<8, 8, 8, 32>("firmware");
-    use cgpi_core::wire::{request_frame_len, response_frame_len, state_blob_len};
+    use cgpi_core::profile::{firmware as fw, reference as rf};
+    row::<{ rf::N }, { rf::F }, { rf::H }, { rf::M }>("reference");
+    row::<{ fw::N }, { fw::F }, { fw::H }, { fw::M }>("firmware");
     println!(
         "wire frames: reference request {} B, response {} B, state blob max {} B; firmware request {} B, response {} B, state blob max {} B",
-        request_frame_len::<16, 16>(),
-        response_frame_len::<16>(),
-        state_blob_len::<16, 16, 16, 64>(),
-        request_frame_len::<8, 8>(),
-        response_frame_len::<8>(),
-        state_blob_len::<8, 8, 8, 32>(),
-    );
-    // The profiles are exactly these types.
-    assert_eq!(
-        size_of::<ReferenceAdapter>(),
-        size_of::<Adapter<16, 16, 16, 64>>()
-    );
-    assert_eq!(
-        size_of::<FirmwareAdapter>(),
-        size_of::<Adapter<8, 8, 8, 32>>()
+        rf::RX,
+        rf::TX,
+        rf::STATE,
+        fw::RX,
+        fw::TX,
+        fw::STATE,
     );
 }

@@ -147,13 +147,55 @@ pub use step::{
     Candidate, CandidateField, CandidateKind, DecideError, Evidence, ObserveError, Outcome, K,
 };
 
-/// The two dimension profiles the project builds and measures.
+/// The two dimension profiles the project builds and measures: the one
+/// definition of their sizes. Firmware, host, bridge and simulator take
+/// their `N`, `F`, `H`, `M` and buffer sizes from here.
 pub mod profile {
-    use crate::Adapter;
+    /// One profile: its dimensions, the buffer sizes derived from them, and
+    /// the adapter and device-service types.
+    macro_rules! profile {
+        ($(#[$doc:meta])* $name:ident: N = $n:literal, F = $f:literal, H = $h:literal, M = $m:literal) => {
+            $(#[$doc])*
+            pub mod $name {
+                use crate::wire::{
+                    request_frame_len, response_frame_len, state_blob_len, DeviceService,
+                };
 
-    /// Reference dimensions for benchmarks: N = 16, F = 16, H = 16, M = 64.
-    pub type ReferenceAdapter = Adapter<16, 16, 16, 64>;
+                /// Candidates per step.
+                pub const N: usize = $n;
+                /// Reranker features per candidate.
+                pub const F: usize = $f;
+                /// Hidden units of the reranker.
+                pub const H: usize = $h;
+                /// Verification memory entries.
+                pub const M: usize = $m;
+                /// Largest request frame (receive buffer).
+                pub const RX: usize = request_frame_len::<N, F>();
+                /// Largest response frame (transmit buffer).
+                pub const TX: usize = response_frame_len::<N>();
+                /// Largest state blob (the `PutState` staging buffer).
+                pub const STATE: usize = state_blob_len::<N, F, H, M>();
 
-    /// Firmware profile for small Cortex-M4F parts: N = 8, F = 8, H = 8, M = 32.
-    pub type FirmwareAdapter = Adapter<8, 8, 8, 32>;
+                /// The adapter of this profile.
+                pub type Adapter = crate::Adapter<N, F, H, M>;
+                /// The device service of this profile, with its buffers.
+                pub type Service = DeviceService<N, F, H, M, RX, TX, STATE>;
+            }
+        };
+    }
+
+    profile! {
+        /// Firmware profile for small Cortex-M4F parts: N = 8, F = 8, H = 8, M = 32.
+        firmware: N = 8, F = 8, H = 8, M = 32
+    }
+
+    profile! {
+        /// Reference dimensions for benchmarks: N = 16, F = 16, H = 16, M = 64.
+        reference: N = 16, F = 16, H = 16, M = 64
+    }
+
+    /// [`firmware::Adapter`].
+    pub type FirmwareAdapter = firmware::Adapter;
+    /// [`reference::Adapter`].
+    pub type ReferenceAdapter = reference::Adapter;
 }

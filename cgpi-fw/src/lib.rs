@@ -35,10 +35,10 @@ pub mod profile {
     use cgpi_core::Adapter;
 
     /// The firmware profile (`cgpi_core::profile::FirmwareAdapter`).
-    pub const N: usize = 8;
-    pub const F: usize = 8;
-    pub const H: usize = 8;
-    pub const M: usize = 32;
+    pub const N: usize = cgpi_core::profile::firmware::N;
+    pub const F: usize = cgpi_core::profile::firmware::F;
+    pub const H: usize = cgpi_core::profile::firmware::H;
+    pub const M: usize = cgpi_core::profile::firmware::M;
     /// Largest request frame.
     pub const RX: usize = request_frame_len::<N, F>();
     /// Largest response frame.

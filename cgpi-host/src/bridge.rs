@@ -35,13 +35,13 @@ use crate::link::{InProcess, Link, LinkError, LinkOptions, SerialTransport, Tran
 use crate::steplog::{LogCandidate, LogScores, Oracle};
 
 /// Candidates per step of the firmware profile the bridge serves.
-pub const N: usize = 8;
+pub const N: usize = cgpi_core::profile::firmware::N;
 /// Reranker features per candidate.
-pub const F: usize = 8;
+pub const F: usize = cgpi_core::profile::firmware::F;
 /// Hidden units of the reranker.
-pub const H: usize = 8;
+pub const H: usize = cgpi_core::profile::firmware::H;
 /// Verification memory entries.
-pub const M: usize = 32;
+pub const M: usize = cgpi_core::profile::firmware::M;
 /// Receive buffer of the virtual device (the largest request frame).
 pub const RX: usize = wire::request_frame_len::<N, F>();
 /// Transmit buffer of the virtual device (the largest response frame).

@@ -39,9 +39,9 @@ use serde::Serialize;
 use crate::world::NavGraph;
 
 /// Reranker feature width used by the simulator (the firmware profile's `F`).
-pub const F: usize = 8;
+pub const F: usize = cgpi_core::profile::firmware::F;
 /// Candidate capacity (the firmware profile's `N`): moves beyond `N - 1` are dropped, farthest first.
-pub const N: usize = 8;
+pub const N: usize = cgpi_core::profile::firmware::N;
 /// The R2R success radius.
 pub const SUCCESS_RADIUS: f32 = 3.0;
 

@@ -10,7 +10,7 @@
 //! same point of the stream, and a run reproduces exactly.
 
 use cgpi_core::{
-    Adapter, Candidate, CandidateKind, Config, CreditKind, EvidenceStats, Outcome, Params, Scores,
+    Candidate, CandidateKind, Config, CreditKind, EvidenceStats, Outcome, Params, Scores,
     UpdateOutcome, UpdateReport, K,
 };
 use serde::Serialize;
@@ -19,9 +19,10 @@ use crate::agent::{grounded, make_step, PerceptionParams, SimRng, SimWorld, F, N
 use crate::summary::{Oracle, Summary};
 use crate::tent::Tent;
 use crate::world::Episode;
+use cgpi_core::profile::firmware;
 
 /// The adapter the simulator runs (the firmware profile).
-pub type SimAdapter = Adapter<N, F, 8, 32>;
+pub type SimAdapter = cgpi_core::profile::FirmwareAdapter;
 
 /// A method under evaluation.
 #[derive(Clone, Debug, Serialize)]
@@ -188,7 +189,7 @@ pub fn run_with_steps(
 
 enum Policy {
     Frozen,
-    Tent(Box<Tent<N, F, 8>>),
+    Tent(Box<Tent<N, F, { firmware::H }>>),
     Cgpi(Box<SimAdapter>),
 }
 
@@ -357,7 +358,7 @@ fn rollout(
     start: usize,
     goal: usize,
     visited: &[usize],
-    params: &Params<F, 8>,
+    params: &Params<F, { firmware::H }>,
     alpha: f32,
     opts: &RunOptions,
     seed: u64,
