@@ -8,6 +8,8 @@
 #                                       is not installed
 #   lld                                 a linker for that path (rustup's rust-lld is
 #                                       preferred when present)
+#   chromium                            renders `cgpi report`'s page headless
+#                                       (cgpi-host/tests/report.rs)
 # --no-install-recommends matters: a recommended package conflicts with a newer
 # qemu-utils that some machines ship.
 set -euo pipefail
@@ -22,6 +24,7 @@ fi
 command -v size >/dev/null 2>&1 || need+=(binutils)
 # The bridge's example client (cgpi-host/examples/bridge_client.py) is run by a test.
 command -v python3 >/dev/null 2>&1 || need+=(python3)
+command -v chromium >/dev/null 2>&1 || need+=(chromium)
 
 if [ ${#need[@]} -eq 0 ]; then
   echo "setup: nothing to install"

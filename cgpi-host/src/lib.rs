@@ -8,6 +8,7 @@
 //!   [`engine::Recorder`] that writes step logs; [`steplog`] is the format,
 //!   [`json`] its exact JSON form, [`replay`] the bit-for-bit replay,
 //!   [`config_file`] the TOML configuration.
+//! * [`report`]: `cgpi report`, an HTML page of SVG figures of a step log.
 //! * [`bridge`]: JSON lines for the perception computer (`BRIDGE.md`).
 //! * [`sim_commands`]: `cgpi demo`, `eval`, `sweep` and `tune`, on the
 //!   simulator of the `cgpi-sim` crate (which also holds the adaptation
@@ -21,5 +22,6 @@ pub mod json;
 pub mod link;
 pub mod qemu;
 pub mod replay;
+pub mod report;
 pub mod sim_commands;
 pub mod steplog;

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
-use cgpi_core::profile::FirmwareAdapter;
+use cgpi_core::profile::{firmware, reference, FirmwareAdapter, ReferenceAdapter};
 use cgpi_core::{Adapter, Config};
 use cgpi_host::config_file::FileConfig;
 use cgpi_host::engine::Engine;
@@ -67,6 +67,14 @@ enum Command {
         /// The step log to write.
         #[arg(short, long)]
         output: PathBuf,
+    },
+    /// Writes an HTML page with SVG figures of a step log (credit, drift,
+    /// outcomes by reason, memory fill, oracle progress) into a directory.
+    Report {
+        log: PathBuf,
+        /// Output directory for index.html and the SVG figures.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Prints a short summary of a step log.
     Inspect {
@@ -358,12 +366,12 @@ fn replay_on_device(args: &ReplayArgs, log: &StepLog) -> Result<()> {
         timeout: Duration::from_millis(1500),
         retries: 6,
     };
-    let mut link: Link<SerialTransport, 8, 8> =
+    let mut link: Link<SerialTransport, { firmware::N }, { firmware::F }> =
         Link::connect(SerialTransport::open(&port, args.baud)?, options)?;
     let what_if = match &args.config {
         Some(p) => {
             let cfg = FileConfig::read(p)?
-                .apply(log.header.config, 32)
+                .apply(log.header.config, firmware::M)
                 .map_err(|e| Failure(2, format!("{}: {e}", p.display())))?;
             link.configure(cfg)?;
             Some(cfg)
@@ -373,17 +381,22 @@ fn replay_on_device(args: &ReplayArgs, log: &StepLog) -> Result<()> {
             None
         }
     };
-    run_replay::<8, 8, _>(args, log, &mut link, what_if)
+    run_replay::<{ firmware::N }, { firmware::F }, _>(args, log, &mut link, what_if)
 }
 
 /// Calls `$body` with the adapter type of a supported profile.
 macro_rules! with_profile {
     ($dims:expr, $f:ident ( $($arg:expr),* )) => {
         match $dims {
-            [8, 8, 8, 4, 32] => $f::<8, 8, 8, 32>($($arg),*),
-            [16, 16, 16, 4, 64] => $f::<16, 16, 16, 64>($($arg),*),
+            d if d == FirmwareAdapter::DIMS => {
+                $f::<{ firmware::N }, { firmware::F }, { firmware::H }, { firmware::M }>($($arg),*)
+            }
+            d if d == ReferenceAdapter::DIMS => {
+                $f::<{ reference::N }, { reference::F }, { reference::H }, { reference::M }>($($arg),*)
+            }
             other => Err(Failure(2, format!(
-                "unsupported dimensions [N, F, H, K, M] = {other:?}; this build supports [8, 8, 8, 4, 32] and [16, 16, 16, 4, 64]"
+                "unsupported dimensions [N, F, H, K, M] = {other:?}; this build supports {:?} and {:?}",
+                FirmwareAdapter::DIMS, ReferenceAdapter::DIMS
             ))),
         }
     };
@@ -514,6 +527,16 @@ fn import(input: PathBuf, output: PathBuf) -> Result<()> {
     with_profile!(header.dims, import_with(&header, &steps, &output))
 }
 
+fn report(path: PathBuf, out: PathBuf) -> Result<()> {
+    let log = read_log(&path)?;
+    let files = cgpi_host::report::write_report(&log, &path.display().to_string(), &out)
+        .map_err(|e| Failure(1, e))?;
+    if let Some(page) = files.last() {
+        println!("wrote {} ({} figures)", page.display(), files.len() - 1);
+    }
+    Ok(())
+}
+
 fn inspect(path: PathBuf, json: bool) -> Result<()> {
     let log = read_log(&path)?;
     let mut summary = cgpi_sim::summary::Summary::default();
@@ -568,7 +591,7 @@ fn inspect(path: PathBuf, json: bool) -> Result<()> {
 fn eval(a: EvalArgs) -> Result<()> {
     let base = match &a.config {
         Some(p) => FileConfig::read(p)?
-            .apply(Config::default(), 32)
+            .apply(Config::default(), firmware::M)
             .map_err(|e| Failure(2, format!("{}: {e}", p.display())))?,
         None => Config::default(),
     };
@@ -599,7 +622,7 @@ fn bridge(a: BridgeArgs) -> Result<()> {
         .as_deref()
         .map(|p| {
             FileConfig::read(p).and_then(|f| {
-                f.apply(Config::default(), 32)
+                f.apply(Config::default(), firmware::M)
                     .map_err(|e| format!("{}: {e}", p.display()))
             })
         })
@@ -616,7 +639,7 @@ fn bridge(a: BridgeArgs) -> Result<()> {
 
 fn info(device: PathBuf, baud: u32, json: bool) -> Result<()> {
     let port = device.display().to_string();
-    let mut link: Link<SerialTransport, 8, 8> =
+    let mut link: Link<SerialTransport, { firmware::N }, { firmware::F }> =
         Link::connect(SerialTransport::open(&port, baud)?, LinkOptions::default())?;
     let info = link.hello()?;
     let stats = link.stats()?;
@@ -680,6 +703,7 @@ fn main() -> ExitCode {
         Command::Export { log, output } => export(log, output),
         Command::Import { input, output } => import(input, output),
         Command::Inspect { log, json } => inspect(log, json),
+        Command::Report { log, out } => report(log, out),
         Command::Bridge(a) => bridge(a),
         Command::Info { device, baud, json } => info(device, baud, json),
     };
