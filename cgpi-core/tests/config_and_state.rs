@@ -2,7 +2,9 @@
 
 mod common;
 
-use cgpi_core::{Adapter, Config, ConfigField, Optimizer, StateError, StatePart, STATE_MAGIC};
+use cgpi_core::{
+    Adapter, Candidate, Config, ConfigField, Optimizer, Outcome, StateError, StatePart, STATE_MAGIC,
+};
 use common::{random_outcome, random_step, Rng};
 
 type A = Adapter<4, 3, 2, 5>;
@@ -217,5 +219,18 @@ fn digest_separates_states() {
     let a = busy_adapter();
     let fresh = A::new(*a.config()).unwrap();
     assert_ne!(a.digest(), fresh.digest());
-    assert_eq!(a.digest(), a.clone().digest());
+    // Two adapters built apart from the same inputs share a digest; one more
+    // step (or another seed) separates them.
+    let mut b = busy_adapter();
+    assert_eq!(a.digest(), b.digest());
+    let step = [Candidate::movement(0.5, [1.0, 0.0, -1.0], [0.2; 4])];
+    b.decide(&step).unwrap();
+    b.observe(&Outcome::moved(0, [1.0; 4])).unwrap();
+    assert_ne!(a.digest(), b.digest());
+    let reseeded = A::new(Config {
+        seed: a.config().seed ^ 1,
+        ..*a.config()
+    })
+    .unwrap();
+    assert_ne!(fresh.digest(), reseeded.digest());
 }
