@@ -22,6 +22,8 @@ fi
 command -v size >/dev/null 2>&1 || need+=(binutils)
 # The bridge's example client (cgpi-host/examples/bridge_client.py) is run by a test.
 command -v python3 >/dev/null 2>&1 || need+=(python3)
+# The Python package's tests (cgpi-py) run in a virtual environment.
+python3 -m venv --help >/dev/null 2>&1 || need+=(python3-venv)
 
 if [ ${#need[@]} -eq 0 ]; then
   echo "setup: nothing to install"

@@ -33,3 +33,28 @@ size "$CGPI_FW_DIR/cgpi-fw"
 
 step "cargo test --workspace"
 cargo test --workspace
+
+step "Python package: pip install ./cgpi-py into a fresh venv, then pytest"
+# The install a user does (pip builds the extension with maturin, in release),
+# into a virtual environment this script creates; then the pytest suite,
+# including the firmware under QEMU ($CGPI_FW_DIR) and the `cgpi` CLI replays.
+py_start=$SECONDS
+venv=target/py-venv
+rm -rf "$venv"
+python3 -m venv "$venv"
+"$venv/bin/python" -m pip install --quiet --upgrade pip
+"$venv/bin/python" -m pip install --quiet ./cgpi-py pytest
+cargo build --quiet -p cgpi-host --bin cgpi
+set +e
+(cd cgpi-py && CGPI_BIN="$PWD/../target/debug/cgpi" "../$venv/bin/python" -m pytest tests -q -p no:cacheprovider)
+rc=$?
+set -e
+# pytest: 0 all passed, 1 failures, 2 interrupted, 3 internal error, 4 usage, 5 no tests collected.
+case $rc in
+  0) ;;
+  5) echo "pytest collected no tests (cgpi-py/tests)"; exit 1 ;;
+  *) echo "pytest failed with exit status $rc"; exit "$rc" ;;
+esac
+"$venv/bin/python" cgpi-py/examples/loop.py --steps 120 --log target/py-example.cgpilog >/dev/null
+target/debug/cgpi replay target/py-example.cgpilog --check
+echo "python step: $((SECONDS - py_start)) s"

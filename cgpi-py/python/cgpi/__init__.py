@@ -1,0 +1,61 @@
+"""CGPI from Python: Credit-Guided Policy Improvement for a frozen
+vision-language navigation backbone, adapted at test time without reward.
+
+* :class:`Adapter`: the core in this process. ``decide(z0, features,
+  evidence, stop=None)`` scores a step with the adapted policy;
+  ``observe(action, grounded=None)`` credits the executed action, proposes
+  at most one update, verifies it and retains or rolls it back.
+* :class:`Device`: the same methods on a CGPI device over a serial port.
+* :class:`StepLogWriter` / :func:`read_step_log`: step logs that
+  ``cgpi replay --check`` reproduces bit for bit, read back as arrays.
+
+Errors are :mod:`cgpi.errors` exceptions naming the offending field.
+"""
+
+from . import errors
+from ._cgpi import (
+    LOG_VERSION,
+    NUMERICS_VERSION,
+    STATE_VERSION,
+    Adapter,
+    Counters,
+    Device,
+    Scores,
+    StepLog,
+    StepLogWriter,
+    UpdateReport,
+    __version__,
+    read_step_log,
+)
+from .errors import (
+    CgpiError,
+    ConfigError,
+    DeviceError,
+    DeviceTimeout,
+    InputError,
+    StateError,
+    StepLogError,
+)
+
+__all__ = [
+    "Adapter",
+    "Device",
+    "Scores",
+    "UpdateReport",
+    "Counters",
+    "StepLogWriter",
+    "StepLog",
+    "read_step_log",
+    "errors",
+    "CgpiError",
+    "InputError",
+    "ConfigError",
+    "StateError",
+    "DeviceError",
+    "DeviceTimeout",
+    "StepLogError",
+    "NUMERICS_VERSION",
+    "STATE_VERSION",
+    "LOG_VERSION",
+    "__version__",
+]

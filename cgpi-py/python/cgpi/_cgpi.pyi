@@ -1,0 +1,236 @@
+"""Type stubs of the extension module ``cgpi._cgpi`` (re-exported by ``cgpi``)."""
+
+from __future__ import annotations
+
+import os
+from types import TracebackType
+from typing import Any, Dict, Iterator, List, Literal, Mapping, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+
+NUMERICS_VERSION: int
+STATE_VERSION: int
+LOG_VERSION: int
+__version__: str
+
+Profile = Literal["firmware", "reference"]
+ConfigLike = Union[None, Mapping[str, Any], str, "os.PathLike[str]"]
+FloatArray = Union[npt.NDArray[np.float32], npt.NDArray[np.float64], Sequence[Any]]
+Index = Union[int, np.integer[Any]]
+
+class Scores:
+    """The adapted policy of one step."""
+
+    @property
+    def logits(self) -> npt.NDArray[np.float32]:
+        """Adapted logits ``zt = z0 + alpha tanh(r_phi(f))``, shape ``(n,)``, read-only."""
+    @property
+    def probs(self) -> npt.NDArray[np.float32]:
+        """``softmax(zt)``, shape ``(n,)``, read-only."""
+    @property
+    def drift(self) -> float:
+        """``D(phi_t; s_t)``."""
+    def argmax(self) -> int:
+        """Index of the most probable candidate."""
+    def __iter__(self) -> Iterator[Any]:
+        """``logits, probs, drift = scores``."""
+
+class UpdateReport:
+    """What one ``observe`` did (method.md §6)."""
+
+    credit_kind: Literal["movement", "stop"]
+    credit: float
+    clipped_credit: float
+    drift: float
+    outcome: Literal["skipped", "retained", "rolled_back"]
+    reason: Optional[
+        Literal[
+            "disabled",
+            "weak_credit",
+            "drifted",
+            "non_finite",
+            "warmup",
+            "verification",
+            "candidate_kl",
+        ]
+    ]
+    delta: Optional[float]
+    candidate_drift: Optional[float]
+    inserted: bool
+    memory_len: int
+    @property
+    def proposed(self) -> bool: ...
+    @property
+    def retained(self) -> bool: ...
+    def as_dict(self) -> Dict[str, Any]: ...
+
+class Counters:
+    """Running counts since the adapter was created."""
+
+    episodes: int
+    decisions: int
+    observations: int
+    skipped: Dict[str, int]
+    proposals: int
+    retained: int
+    rolled_back: Dict[str, int]
+    inserted: int
+
+class Adapter:
+    """The CGPI adapter in this process.
+
+    ``profile``: ``"firmware"`` (N = F = H = 8, M = 32) or ``"reference"``
+    (N = F = H = 16, M = 64). ``config``: ``None`` (defaults), a dict of
+    overrides or the path of a TOML file (keys of ``config.example.toml``).
+    """
+
+    def __init__(self, profile: Profile = "firmware", config: ConfigLike = None) -> None: ...
+    @property
+    def profile(self) -> Profile: ...
+    @property
+    def dims(self) -> List[int]:
+        """``[N, F, H, K, M]``."""
+    def decide(
+        self,
+        z0: FloatArray,
+        features: FloatArray,
+        evidence: FloatArray,
+        stop: Optional[Index] = None,
+    ) -> Scores:
+        """Scores a step: ``z0`` ``(n,)``, ``features`` ``(n, F)``, ``evidence`` ``(n, 4)``."""
+    def observe(self, action: Index, grounded: Optional[FloatArray] = None) -> UpdateReport:
+        """The executed candidate and, after a move, the grounded evidence ``(4,)``."""
+    def begin_episode(self) -> None: ...
+    def state(self) -> bytes: ...
+    def load_state(self, blob: bytes) -> None: ...
+    def digest(self) -> int: ...
+    @property
+    def counters(self) -> Counters: ...
+    @property
+    def config(self) -> Dict[str, Any]: ...
+    def configure(self, config: ConfigLike = None) -> None: ...
+
+class Device:
+    """A CGPI device over a serial port, with ``Adapter``'s methods."""
+
+    def __init__(
+        self,
+        port: str,
+        baud: int = 115200,
+        timeout: float = 2.0,
+        retries: int = 2,
+        config: ConfigLike = None,
+    ) -> None: ...
+    @property
+    def port(self) -> str: ...
+    @property
+    def profile(self) -> Profile: ...
+    @property
+    def dims(self) -> List[int]: ...
+    def decide(
+        self,
+        z0: FloatArray,
+        features: FloatArray,
+        evidence: FloatArray,
+        stop: Optional[Index] = None,
+    ) -> Scores: ...
+    def observe(self, action: Index, grounded: Optional[FloatArray] = None) -> UpdateReport: ...
+    def begin_episode(self) -> None: ...
+    def state(self) -> bytes: ...
+    def load_state(self, blob: bytes) -> None: ...
+    def digest(self) -> int: ...
+    @property
+    def counters(self) -> Counters: ...
+    @property
+    def config(self) -> Dict[str, Any]: ...
+    def configure(self, config: ConfigLike = None) -> None: ...
+    def reset(self) -> None: ...
+    def info(self) -> Dict[str, Any]: ...
+    def stats(self) -> Dict[str, Any]: ...
+    def close(self) -> None: ...
+    def __enter__(self) -> Device: ...
+    def __exit__(
+        self,
+        exc_type: Optional[type[BaseException]],
+        exc: Optional[BaseException],
+        tb: Optional[TracebackType],
+    ) -> None: ...
+
+class StepLogWriter:
+    """Records every step of ``source`` into a step log at ``path``."""
+
+    def __init__(
+        self,
+        path: Union[str, "os.PathLike[str]"],
+        source: Union[Adapter, Device],
+        writer: Optional[str] = None,
+    ) -> None: ...
+    @property
+    def path(self) -> str: ...
+    @property
+    def closed(self) -> bool: ...
+    def close(self) -> None: ...
+    def __enter__(self) -> StepLogWriter: ...
+    def __exit__(
+        self,
+        exc_type: Optional[type[BaseException]],
+        exc: Optional[BaseException],
+        tb: Optional[TracebackType],
+    ) -> None: ...
+
+class StepLog:
+    """A step log read back; per-step arrays are NaN-padded to ``N``."""
+
+    @property
+    def header(self) -> Dict[str, Any]: ...
+    @property
+    def truncated(self) -> Optional[str]: ...
+    def __len__(self) -> int: ...
+    @property
+    def begin_episode(self) -> npt.NDArray[np.bool_]: ...
+    @property
+    def n_candidates(self) -> npt.NDArray[np.int64]: ...
+    @property
+    def stop(self) -> npt.NDArray[np.int64]: ...
+    @property
+    def action(self) -> npt.NDArray[np.int64]: ...
+    @property
+    def grounded(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def z0(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def features(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def evidence(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def logits(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def probs(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def drift(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def credit(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def clipped_credit(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def delta(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def candidate_drift(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def outcome(self) -> List[Optional[str]]: ...
+    @property
+    def reports(self) -> List[Optional[UpdateReport]]: ...
+    def step(self, i: int) -> Dict[str, Any]: ...
+
+def read_step_log(path: Union[str, "os.PathLike[str]"]) -> StepLog: ...
+def _core_run(
+    profile: Profile,
+    z0: npt.NDArray[np.float32],
+    features: npt.NDArray[np.float32],
+    evidence: npt.NDArray[np.float32],
+    stop: npt.NDArray[np.int64],
+    action: npt.NDArray[np.int64],
+    grounded: npt.NDArray[np.float32],
+    begin: npt.NDArray[np.bool_],
+) -> Tuple[int, int, int]: ...

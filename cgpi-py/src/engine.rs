@@ -1,0 +1,517 @@
+//! The Python classes `Adapter` (the core in this process) and `Device`
+//! (a CGPI device over a serial port), with the same methods.
+//!
+//! Owns: argument handling, releasing the GIL around every call into the
+//! core or the link, and the profile dispatch (firmware `[8, 8, 8, 4, 32]`,
+//! reference `[16, 16, 16, 4, 64]`). Must not touch: the method, the
+//! protocol: they are `cgpi_core::Adapter` and `cgpi_host::link::Link`.
+//!
+//! Thread safety: each object holds its engine behind a mutex that is only
+//! taken with the GIL released, so two Python threads sharing one object
+//! take turns and never deadlock.
+
+use std::sync::{Mutex, MutexGuard};
+use std::time::Duration;
+
+use cgpi_core::profile::{FirmwareAdapter, ReferenceAdapter};
+use cgpi_core::{Config, Counters as CoreCounters, UpdateReport as CoreReport};
+use cgpi_host::link::{Link, LinkError, LinkOptions, SerialTransport};
+use pyo3::prelude::*;
+use pyo3::types::PyBytes;
+
+use crate::convert::{self, StepInput};
+use crate::errors::{Failure, IntoPy};
+use crate::results::{Counters, Scores, UpdateReport};
+use crate::session::{Backend, Session, SharedLog};
+
+/// A session of either profile.
+pub enum Inner<A, B> {
+    Firmware(Session<A, 8, 8>),
+    Reference(Session<B, 16, 16>),
+}
+
+macro_rules! dispatch {
+    ($inner:expr, $s:ident => $body:expr) => {
+        match $inner {
+            Inner::Firmware($s) => $body,
+            Inner::Reference($s) => $body,
+        }
+    };
+}
+
+type ScoresOut = (Vec<f32>, Vec<f32>, f32);
+
+impl<A: Backend<8, 8>, B: Backend<16, 16>> Inner<A, B> {
+    pub fn dims(&self) -> [u16; 5] {
+        dispatch!(self, s => s.backend.dims())
+    }
+    fn profile(&self) -> &'static str {
+        match self {
+            Inner::Firmware(_) => "firmware",
+            Inner::Reference(_) => "reference",
+        }
+    }
+    fn decide(&mut self, input: &StepInput) -> Result<ScoresOut, Failure> {
+        dispatch!(self, s => {
+            let c = input.candidates();
+            s.decide(&c).map(|r| (r.logits.to_vec(), r.probs.to_vec(), r.drift))
+        })
+    }
+    fn observe(&mut self, o: &cgpi_core::Outcome) -> Result<CoreReport, Failure> {
+        dispatch!(self, s => s.observe(o))
+    }
+    fn begin_episode(&mut self) -> Result<(), Failure> {
+        dispatch!(self, s => s.begin_episode())
+    }
+    fn digest(&mut self) -> Result<u64, Failure> {
+        dispatch!(self, s => s.backend.digest())
+    }
+    fn state(&mut self) -> Result<Vec<u8>, Failure> {
+        dispatch!(self, s => s.backend.state())
+    }
+    fn load_state(&mut self, blob: &[u8]) -> Result<(), Failure> {
+        dispatch!(self, s => s.load_state(blob))
+    }
+    fn config(&mut self) -> Result<Config, Failure> {
+        dispatch!(self, s => s.backend.config())
+    }
+    fn configure(&mut self, c: Config) -> Result<(), Failure> {
+        dispatch!(self, s => s.configure(c))
+    }
+    fn counters(&mut self) -> Result<CoreCounters, Failure> {
+        dispatch!(self, s => s.backend.counters())
+    }
+    pub fn record(&mut self, path: &std::path::Path, writer: &str) -> Result<SharedLog, Failure> {
+        dispatch!(self, s => s.record(path, writer))
+    }
+    fn memory_capacity(&self) -> usize {
+        usize::from(self.dims()[4])
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+type AdapterInner = Inner<FirmwareAdapter, ReferenceAdapter>;
+type LinkInner = Inner<Link<SerialTransport, 8, 8>, Link<SerialTransport, 16, 16>>;
+
+/// Shared implementation of the methods `Adapter` and `Device` both have.
+pub trait Engine {
+    type A: Backend<8, 8>;
+    type B: Backend<16, 16>;
+    /// Runs `f` on the engine with the GIL released.
+    fn with<R: Send>(
+        &self,
+        py: Python<'_>,
+        f: impl FnOnce(&mut Inner<Self::A, Self::B>) -> Result<R, Failure> + Send,
+    ) -> PyResult<R>;
+}
+
+fn decide_impl<E: Engine>(
+    e: &E,
+    py: Python<'_>,
+    z0: &Bound<'_, PyAny>,
+    features: &Bound<'_, PyAny>,
+    evidence: &Bound<'_, PyAny>,
+    stop: Option<&Bound<'_, PyAny>>,
+) -> PyResult<Scores> {
+    let (n_max, f, profile) = e.with(py, |i| {
+        let d = i.dims();
+        Ok((usize::from(d[0]), usize::from(d[1]), i.profile()))
+    })?;
+    let input = convert::step_input(z0, features, evidence, stop, n_max, f, profile).py_err(py)?;
+    let (l, p, d) = e.with(py, |i| i.decide(&input))?;
+    Ok(Scores::new(py, l, p, d))
+}
+
+fn observe_impl<E: Engine>(
+    e: &E,
+    py: Python<'_>,
+    action: &Bound<'_, PyAny>,
+    grounded: Option<&Bound<'_, PyAny>>,
+) -> PyResult<UpdateReport> {
+    let o = convert::outcome(action, grounded).py_err(py)?;
+    let r = e.with(py, |i| i.observe(&o))?;
+    Ok(UpdateReport::from(&r))
+}
+
+fn config_impl<E: Engine>(e: &E, py: Python<'_>, obj: Option<&Bound<'_, PyAny>>) -> PyResult<Config> {
+    let m = e.with(py, |i| Ok(i.memory_capacity()))?;
+    convert::config(obj, m).py_err(py)
+}
+
+/// The CGPI adapter in this process: the frozen backbone's logits, the
+/// reranker features and the evidence in; the adapted policy out.
+///
+/// ``Adapter(profile="firmware", config=None)``: ``profile`` is
+/// ``"firmware"`` (N = F = H = 8, M = 32; the microcontroller's dimensions)
+/// or ``"reference"`` (N = F = H = 16, M = 64); ``config`` is ``None`` (the
+/// defaults), a dict of overrides or the path of a TOML file, with the keys
+/// of ``cgpi-host/config.example.toml``.
+#[pyclass(frozen, module = "cgpi")]
+pub struct Adapter {
+    inner: Mutex<Box<AdapterInner>>,
+}
+
+impl Engine for Adapter {
+    type A = FirmwareAdapter;
+    type B = ReferenceAdapter;
+    fn with<R: Send>(
+        &self,
+        py: Python<'_>,
+        f: impl FnOnce(&mut AdapterInner) -> Result<R, Failure> + Send,
+    ) -> PyResult<R> {
+        py.detach(|| f(&mut lock(&self.inner))).py_err(py)
+    }
+}
+
+impl Adapter {
+    pub fn record(&self, py: Python<'_>, path: std::path::PathBuf, writer: String) -> PyResult<SharedLog> {
+        self.with(py, move |i| i.record(&path, &writer))
+    }
+}
+
+#[pymethods]
+impl Adapter {
+    #[new]
+    #[pyo3(signature = (profile = "firmware", config = None))]
+    fn new(py: Python<'_>, profile: &str, config: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        let m = match profile {
+            "firmware" => 32,
+            "reference" => 64,
+            other => {
+                return Err(Failure::input(
+                    "profile",
+                    format!("profile: {other:?} is not a profile; use \"firmware\" or \"reference\""),
+                )
+                .into_py(py))
+            }
+        };
+        let cfg = convert::config(config, m).py_err(py)?;
+        let inner = py
+            .detach(|| -> Result<Box<AdapterInner>, Failure> {
+                Ok(Box::new(if m == 32 {
+                    Inner::Firmware(Session::new(FirmwareAdapter::new(cfg)?))
+                } else {
+                    Inner::Reference(Session::new(ReferenceAdapter::new(cfg)?))
+                }))
+            })
+            .py_err(py)?;
+        Ok(Adapter {
+            inner: Mutex::new(inner),
+        })
+    }
+
+    /// ``"firmware"`` or ``"reference"``.
+    #[getter]
+    fn profile(&self, py: Python<'_>) -> PyResult<&'static str> {
+        self.with(py, |i| Ok(i.profile()))
+    }
+
+    /// ``[N, F, H, K, M]``: candidates per step, features, hidden units,
+    /// evidence views, memory entries.
+    #[getter]
+    fn dims(&self, py: Python<'_>) -> PyResult<[u16; 5]> {
+        self.with(py, |i| Ok(i.dims()))
+    }
+
+    /// Phase 1 (method.md §1): scores a step with the adapted policy and
+    /// keeps it pending until ``observe``.
+    ///
+    /// ``z0``: the backbone's logits, shape ``(n,)``; ``features``: the
+    /// reranker's inputs, ``(n, F)``; ``evidence``: per candidate the
+    /// pre-action hypothesis (the completion evidence for STOP), ``(n, 4)``
+    /// in the order Goal, Progress, Grounding, Risk; ``stop``: the index of
+    /// the STOP candidate, or ``None``. float32 or float64 (rounded to
+    /// float32), any memory order. Raises ``InputError`` naming the argument.
+    #[pyo3(signature = (z0, features, evidence, stop = None))]
+    fn decide(
+        &self,
+        py: Python<'_>,
+        z0: &Bound<'_, PyAny>,
+        features: &Bound<'_, PyAny>,
+        evidence: &Bound<'_, PyAny>,
+        stop: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Scores> {
+        decide_impl(self, py, z0, features, evidence, stop)
+    }
+
+    /// Phase 2 (method.md §2–§4): the executed candidate's index and, after a
+    /// move, the grounded evidence of the next observation (shape ``(4,)``;
+    /// ``None`` after STOP). Returns the ``UpdateReport``.
+    #[pyo3(signature = (action, grounded = None))]
+    fn observe(
+        &self,
+        py: Python<'_>,
+        action: &Bound<'_, PyAny>,
+        grounded: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<UpdateReport> {
+        observe_impl(self, py, action, grounded)
+    }
+
+    /// Starts an episode (method.md §5): drops a pending decision; under
+    /// ``protocol = "episode_reset"`` also returns to ``phi0``.
+    fn begin_episode(&self, py: Python<'_>) -> PyResult<()> {
+        self.with(py, |i| i.begin_episode())
+    }
+
+    /// The whole state (parameters, optimiser, memory, pending decision,
+    /// counters) as the core's versioned blob.
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let b = self.with(py, |i| i.state())?;
+        Ok(PyBytes::new(py, &b))
+    }
+
+    /// Replaces the whole state with a blob from ``state()``; a bad blob
+    /// raises ``StateError`` and changes nothing.
+    fn load_state(&self, py: Python<'_>, blob: &[u8]) -> PyResult<()> {
+        let blob = blob.to_vec();
+        self.with(py, move |i| i.load_state(&blob))
+    }
+
+    /// 64-bit FNV-1a digest of the state blob: equal digests, identical adapters.
+    fn digest(&self, py: Python<'_>) -> PyResult<u64> {
+        self.with(py, |i| i.digest())
+    }
+
+    /// The running counters.
+    #[getter]
+    fn counters(&self, py: Python<'_>) -> PyResult<Counters> {
+        let c = self.with(py, |i| i.counters())?;
+        Ok(Counters::from(&c))
+    }
+
+    /// The configuration in force, as a dict with the configuration file's keys.
+    #[getter]
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        let c = self.with(py, |i| i.config())?;
+        convert::config_dict(py, &c)
+    }
+
+    /// A fresh adapter under ``config`` (``None``, dict or TOML path); a bad
+    /// configuration raises ``ConfigError`` and changes nothing.
+    #[pyo3(signature = (config = None))]
+    fn configure(&self, py: Python<'_>, config: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        let c = config_impl(self, py, config)?;
+        self.with(py, move |i| i.configure(c))
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let (p, d) = self.with(py, |i| Ok((i.profile(), i.digest()?)))?;
+        Ok(format!("Adapter(profile={p:?}, digest={d:#018x})"))
+    }
+}
+
+/// A CGPI device (the firmware on a microcontroller, or under QEMU) over a
+/// serial port, with ``Adapter``'s methods plus ``info()``, ``stats()`` and
+/// ``reset()``. Requests time out after ``timeout`` seconds and are retried
+/// ``retries`` times with the same sequence number (never applied twice).
+/// Link failures raise ``DeviceError`` (``DeviceTimeout`` for timeouts);
+/// input the device refuses raises ``InputError`` as ``Adapter`` does.
+#[pyclass(frozen, module = "cgpi")]
+pub struct Device {
+    inner: Mutex<Option<Box<LinkInner>>>,
+    port: String,
+}
+
+impl Engine for Device {
+    type A = Link<SerialTransport, 8, 8>;
+    type B = Link<SerialTransport, 16, 16>;
+    fn with<R: Send>(
+        &self,
+        py: Python<'_>,
+        f: impl FnOnce(&mut LinkInner) -> Result<R, Failure> + Send,
+    ) -> PyResult<R> {
+        py.detach(|| match lock(&self.inner).as_deref_mut() {
+            Some(i) => f(i),
+            None => Err(Failure::Device("the device was closed".into())),
+        })
+        .py_err(py)
+    }
+}
+
+impl Device {
+    pub fn record(&self, py: Python<'_>, path: std::path::PathBuf, writer: String) -> PyResult<SharedLog> {
+        self.with(py, move |i| i.record(&path, &writer))
+    }
+}
+
+fn connect(port: &str, baud: u32, options: LinkOptions) -> Result<LinkInner, Failure> {
+    let open = || SerialTransport::open(port, baud);
+    match Link::<_, 8, 8>::connect(open()?, options) {
+        Ok(l) => Ok(Inner::Firmware(Session::new(l))),
+        Err(LinkError::DimensionMismatch { device, .. }) if device == ReferenceAdapter::DIMS => {
+            let l = Link::<_, 16, 16>::connect(open()?, options)?;
+            Ok(Inner::Reference(Session::new(l)))
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+fn json_value<T: serde::Serialize>(py: Python<'_>, v: &T) -> PyResult<Py<PyAny>> {
+    let text = serde_json::to_string(v).map_err(|e| Failure::Device(e.to_string()).into_py(py))?;
+    Ok(py.import("json")?.call_method1("loads", (text,))?.unbind())
+}
+
+#[pymethods]
+impl Device {
+    #[new]
+    #[pyo3(signature = (port, baud = 115_200, timeout = 2.0, retries = 2, config = None))]
+    fn new(
+        py: Python<'_>,
+        port: String,
+        baud: u32,
+        timeout: f64,
+        retries: u32,
+        config: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        if !(timeout.is_finite() && timeout > 0.0 && timeout < 3600.0) {
+            return Err(Failure::input("timeout", "timeout: must be a positive number of seconds").into_py(py));
+        }
+        let options = LinkOptions {
+            timeout: Duration::from_secs_f64(timeout),
+            retries,
+        };
+        let p = port.clone();
+        let inner = py.detach(move || connect(&p, baud, options)).py_err(py)?;
+        let dev = Device {
+            inner: Mutex::new(Some(Box::new(inner))),
+            port,
+        };
+        if config.is_some() {
+            dev.configure(py, config)?;
+        }
+        Ok(dev)
+    }
+
+    /// The serial port.
+    #[getter]
+    fn port(&self) -> &str {
+        &self.port
+    }
+
+    /// ``"firmware"`` or ``"reference"`` (from the device's dimensions).
+    #[getter]
+    fn profile(&self, py: Python<'_>) -> PyResult<&'static str> {
+        self.with(py, |i| Ok(i.profile()))
+    }
+
+    /// ``[N, F, H, K, M]`` of the device.
+    #[getter]
+    fn dims(&self, py: Python<'_>) -> PyResult<[u16; 5]> {
+        self.with(py, |i| Ok(i.dims()))
+    }
+
+    /// As ``Adapter.decide``, computed on the device.
+    #[pyo3(signature = (z0, features, evidence, stop = None))]
+    fn decide(
+        &self,
+        py: Python<'_>,
+        z0: &Bound<'_, PyAny>,
+        features: &Bound<'_, PyAny>,
+        evidence: &Bound<'_, PyAny>,
+        stop: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Scores> {
+        decide_impl(self, py, z0, features, evidence, stop)
+    }
+
+    /// As ``Adapter.observe``, computed on the device.
+    #[pyo3(signature = (action, grounded = None))]
+    fn observe(
+        &self,
+        py: Python<'_>,
+        action: &Bound<'_, PyAny>,
+        grounded: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<UpdateReport> {
+        observe_impl(self, py, action, grounded)
+    }
+
+    fn begin_episode(&self, py: Python<'_>) -> PyResult<()> {
+        self.with(py, |i| i.begin_episode())
+    }
+
+    /// The device's state blob (``GetState`` chunks).
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let b = self.with(py, |i| i.state())?;
+        Ok(PyBytes::new(py, &b))
+    }
+
+    /// Uploads a state blob (checked on the host first; ``StateError``).
+    fn load_state(&self, py: Python<'_>, blob: &[u8]) -> PyResult<()> {
+        let blob = blob.to_vec();
+        self.with(py, move |i| i.load_state(&blob))
+    }
+
+    /// The device's state digest (from a fresh ``Hello``).
+    fn digest(&self, py: Python<'_>) -> PyResult<u64> {
+        self.with(py, |i| i.digest())
+    }
+
+    /// The device adapter's counters (decoded from its state blob).
+    #[getter]
+    fn counters(&self, py: Python<'_>) -> PyResult<Counters> {
+        let c = self.with(py, |i| i.counters())?;
+        Ok(Counters::from(&c))
+    }
+
+    /// The device's configuration, as a dict with the configuration file's keys.
+    #[getter]
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        let c = self.with(py, |i| i.config())?;
+        convert::config_dict(py, &c)
+    }
+
+    /// ``Configure``: a fresh adapter on the device under ``config``.
+    #[pyo3(signature = (config = None))]
+    fn configure(&self, py: Python<'_>, config: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        let c = config_impl(self, py, config)?;
+        self.with(py, move |i| i.configure(c))
+    }
+
+    /// ``Reset``: a fresh adapter under the device's current configuration.
+    fn reset(&self, py: Python<'_>) -> PyResult<()> {
+        self.with(py, |i| match i {
+            Inner::Firmware(s) => Ok(s.backend.reset()?),
+            Inner::Reference(s) => Ok(s.backend.reset()?),
+        })
+    }
+
+    /// The device's ``Info`` (a fresh handshake) as a dict: protocol,
+    /// firmware version, dims, frame limits, configuration and state digests.
+    fn info(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        let info = self.with(py, |i| match i {
+            Inner::Firmware(s) => Ok(s.backend.hello()?),
+            Inner::Reference(s) => Ok(s.backend.hello()?),
+        })?;
+        json_value(py, &info)
+    }
+
+    /// The device's ``Stats`` since boot as a dict: frames, duplicates,
+    /// errors by kind, the adapter's counts.
+    fn stats(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        let stats = self.with(py, |i| match i {
+            Inner::Firmware(s) => Ok(s.backend.stats()?),
+            Inner::Reference(s) => Ok(s.backend.stats()?),
+        })?;
+        json_value(py, &stats)
+    }
+
+    /// Closes the serial port; later calls raise ``DeviceError``.
+    fn close(&self, py: Python<'_>) {
+        py.detach(|| drop(lock(&self.inner).take()));
+    }
+
+    fn __enter__(slf: Py<Self>) -> Py<Self> {
+        slf
+    }
+
+    #[pyo3(signature = (*_args))]
+    fn __exit__(&self, py: Python<'_>, _args: &Bound<'_, pyo3::types::PyTuple>) {
+        self.close(py)
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Device(port={:?})", self.port)
+    }
+}

@@ -1,0 +1,255 @@
+//! Where a step runs (the core in this process, or a device over
+//! `cgpi_host::link::Link`) and the step log being recorded.
+//!
+//! Owns: the [`Backend`] trait that `Adapter` and `Device` share, and
+//! [`Session`], a backend plus the optional step-log recording (written with
+//! `cgpi_host::steplog`, so `cgpi replay --check` reads it). Must not touch:
+//! the method, the protocol or the log format.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::sync::{Arc, Mutex};
+
+use cgpi_core::profile::{FirmwareAdapter, ReferenceAdapter};
+use cgpi_core::{Adapter, Candidate, Config, Counters, Outcome, Scores, UpdateReport};
+use cgpi_host::link::{Link, SerialTransport};
+use cgpi_host::steplog::{LogCandidate, LogHeader, LogScores, LogWriter, StepRecord, LOG_VERSION};
+
+use crate::errors::Failure;
+
+/// The operations a Python `Adapter` or `Device` forwards.
+pub trait Backend<const N: usize, const F: usize>: Send {
+    fn begin_episode(&mut self) -> Result<(), Failure>;
+    fn decide(&mut self, c: &[Candidate<F>]) -> Result<Scores<N>, Failure>;
+    fn observe(&mut self, o: &Outcome) -> Result<UpdateReport, Failure>;
+    fn digest(&mut self) -> Result<u64, Failure>;
+    fn state(&mut self) -> Result<Vec<u8>, Failure>;
+    fn load_state(&mut self, blob: &[u8]) -> Result<(), Failure>;
+    fn config(&mut self) -> Result<Config, Failure>;
+    fn configure(&mut self, config: Config) -> Result<(), Failure>;
+    fn counters(&mut self) -> Result<Counters, Failure>;
+    fn dims(&self) -> [u16; 5];
+}
+
+fn export<const N: usize, const F: usize, const H: usize, const M: usize>(
+    a: &Adapter<N, F, H, M>,
+) -> Result<Vec<u8>, Failure> {
+    let mut buf = vec![0u8; a.state_len()];
+    let n = a.export_state(&mut buf)?.len();
+    buf.truncate(n);
+    Ok(buf)
+}
+
+impl<const N: usize, const F: usize, const H: usize, const M: usize> Backend<N, F>
+    for Adapter<N, F, H, M>
+{
+    fn begin_episode(&mut self) -> Result<(), Failure> {
+        Adapter::begin_episode(self);
+        Ok(())
+    }
+    fn decide(&mut self, c: &[Candidate<F>]) -> Result<Scores<N>, Failure> {
+        Ok(Adapter::decide(self, c)?)
+    }
+    fn observe(&mut self, o: &Outcome) -> Result<UpdateReport, Failure> {
+        Ok(Adapter::observe(self, o)?)
+    }
+    fn digest(&mut self) -> Result<u64, Failure> {
+        Ok(Adapter::digest(self))
+    }
+    fn state(&mut self) -> Result<Vec<u8>, Failure> {
+        export(self)
+    }
+    fn load_state(&mut self, blob: &[u8]) -> Result<(), Failure> {
+        Ok(self.import_state(blob)?)
+    }
+    fn config(&mut self) -> Result<Config, Failure> {
+        Ok(*Adapter::config(self))
+    }
+    fn configure(&mut self, config: Config) -> Result<(), Failure> {
+        Ok(self.reconfigure(config)?)
+    }
+    fn counters(&mut self) -> Result<Counters, Failure> {
+        Ok(*Adapter::counters(self))
+    }
+    fn dims(&self) -> [u16; 5] {
+        Self::DIMS
+    }
+}
+
+macro_rules! link_backend {
+    ($n:literal, $f:literal, $adapter:ty) => {
+        impl Backend<$n, $f> for Link<SerialTransport, $n, $f> {
+            fn begin_episode(&mut self) -> Result<(), Failure> {
+                Ok(Link::begin_episode(self)?)
+            }
+            fn decide(&mut self, c: &[Candidate<$f>]) -> Result<Scores<$n>, Failure> {
+                Ok(Link::decide(self, c)?)
+            }
+            fn observe(&mut self, o: &Outcome) -> Result<UpdateReport, Failure> {
+                Ok(Link::observe(self, o)?)
+            }
+            fn digest(&mut self) -> Result<u64, Failure> {
+                Ok(self.hello()?.state_digest)
+            }
+            fn state(&mut self) -> Result<Vec<u8>, Failure> {
+                Ok(self.get_state()?.0)
+            }
+            fn load_state(&mut self, blob: &[u8]) -> Result<(), Failure> {
+                // Checked here first, so a bad blob is refused with the
+                // core's reason before anything is sent.
+                <$adapter>::from_state(blob)?;
+                Ok(self.put_state(blob)?)
+            }
+            fn config(&mut self) -> Result<Config, Failure> {
+                let blob = self.get_state()?.0;
+                Ok(*<$adapter>::from_state(&blob)?.config())
+            }
+            fn configure(&mut self, config: Config) -> Result<(), Failure> {
+                Ok(Link::configure(self, config)?)
+            }
+            fn counters(&mut self) -> Result<Counters, Failure> {
+                let blob = self.get_state()?.0;
+                Ok(*<$adapter>::from_state(&blob)?.counters())
+            }
+            fn dims(&self) -> [u16; 5] {
+                <$adapter>::DIMS
+            }
+        }
+    };
+}
+
+link_backend!(8, 8, FirmwareAdapter);
+link_backend!(16, 16, ReferenceAdapter);
+
+/// A step log being written: shared by the `StepLogWriter` object (which can
+/// close it) and the adapter or device it records.
+pub type SharedLog = Arc<Mutex<Option<LogWriter<BufWriter<File>>>>>;
+
+/// What a recording needs between `decide` and `observe`.
+pub struct Recording {
+    pub log: SharedLog,
+    pending: Option<(bool, Vec<LogCandidate>, LogScores)>,
+    begin_next: bool,
+}
+
+/// A backend and its optional recording.
+pub struct Session<B, const N: usize, const F: usize> {
+    pub backend: B,
+    pub recording: Option<Recording>,
+}
+
+impl<B: Backend<N, F>, const N: usize, const F: usize> Session<B, N, F> {
+    pub fn new(backend: B) -> Self {
+        Session {
+            backend,
+            recording: None,
+        }
+    }
+
+    fn recording_open(&mut self) -> Option<&mut Recording> {
+        let open = self
+            .recording
+            .as_ref()
+            .map(|r| r.log.lock().map(|l| l.is_some()).unwrap_or(false))
+            .unwrap_or(false);
+        if !open {
+            self.recording = None;
+        }
+        self.recording.as_mut()
+    }
+
+    pub fn is_recording(&mut self) -> bool {
+        self.recording_open().is_some()
+    }
+
+    /// Starts recording into a new log at `path` (the header holds the
+    /// backend's dims, configuration and whole state now).
+    pub fn record(&mut self, path: &std::path::Path, writer: &str) -> Result<SharedLog, Failure> {
+        let header = LogHeader {
+            version: LOG_VERSION,
+            dims: self.backend.dims(),
+            config: self.backend.config()?,
+            initial_state: self.backend.state()?,
+            writer: writer.to_string(),
+        };
+        let w = LogWriter::create(path, &header)
+            .map_err(|e| Failure::Log(format!("{}: {e}", path.display())))?;
+        let log: SharedLog = Arc::new(Mutex::new(Some(w)));
+        self.recording = Some(Recording {
+            log: log.clone(),
+            pending: None,
+            begin_next: false,
+        });
+        Ok(log)
+    }
+
+    pub fn begin_episode(&mut self) -> Result<(), Failure> {
+        self.backend.begin_episode()?;
+        if let Some(r) = self.recording_open() {
+            r.begin_next = true;
+            r.pending = None;
+        }
+        Ok(())
+    }
+
+    pub fn decide(&mut self, c: &[Candidate<F>]) -> Result<Scores<N>, Failure> {
+        let scores = self.backend.decide(c)?;
+        if let Some(r) = self.recording_open() {
+            r.pending = Some((
+                r.begin_next,
+                c.iter().map(LogCandidate::from_core).collect(),
+                LogScores::from_core(&scores),
+            ));
+        }
+        Ok(scores)
+    }
+
+    pub fn observe(&mut self, o: &Outcome) -> Result<UpdateReport, Failure> {
+        let report = self.backend.observe(o)?;
+        if let Some(r) = self.recording_open() {
+            if let Some((begin, candidates, scores)) = r.pending.take() {
+                r.begin_next = false;
+                let record = StepRecord {
+                    begin_episode: begin,
+                    candidates,
+                    outcome: *o,
+                    scores: Some(scores),
+                    report: Some(report),
+                    oracle: None,
+                };
+                let mut guard = r
+                    .log
+                    .lock()
+                    .map_err(|_| Failure::Log("step log lock poisoned".into()))?;
+                if let Some(w) = guard.as_mut() {
+                    w.step(&record).map_err(|e| {
+                        Failure::Log(format!(
+                            "the step was applied but could not be logged: {e}"
+                        ))
+                    })?;
+                }
+            }
+        }
+        Ok(report)
+    }
+
+    pub fn load_state(&mut self, blob: &[u8]) -> Result<(), Failure> {
+        if self.is_recording() {
+            return Err(Failure::Log(
+                "close the step log before load_state (a log replays from the state it started with)"
+                    .into(),
+            ));
+        }
+        self.backend.load_state(blob)
+    }
+
+    pub fn configure(&mut self, config: Config) -> Result<(), Failure> {
+        if self.is_recording() {
+            return Err(Failure::Log(
+                "close the step log before configure (a log replays from the state it started with)"
+                    .into(),
+            ));
+        }
+        self.backend.configure(config)
+    }
+}
