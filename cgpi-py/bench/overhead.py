@@ -3,19 +3,19 @@
 Runs the same stream (full steps of N candidates, episodes of 6 steps) through
 `cgpi.Adapter` from Python and through the core from Rust with no Python in
 between (`cgpi._cgpi._core_run`), timing every decide and observe call, at
-both profiles; checks that both end in the same state digest.
+both profiles, and checks that both runs end in the same state digest.
 
     python bench/overhead.py [--steps 2000] [--repeats 5]
 
-Prints, per profile and call, the median over repeats of the mean time per
-call in Python and in Rust, and their difference (the binding's overhead:
-argument conversion, NumPy arrays and result objects, releasing the GIL).
+Prints per profile and call the median time per call (over all calls of all
+repeats; the median is robust to preemption on a busy machine) from Python
+and from Rust, and their difference: the binding's overhead (argument
+checks and conversion, result objects and NumPy arrays, releasing the GIL).
 """
 
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -30,7 +30,7 @@ from conftest import make_stream, stream_arrays  # noqa: E402
 
 def python_run(profile, stream):
     a = cgpi.Adapter(profile)
-    td = to = 0
+    td, to = [], []
     clock = time.perf_counter_ns
     for s in stream:
         if s.begin:
@@ -40,8 +40,8 @@ def python_run(profile, stream):
         t1 = clock()
         a.observe(s.action, s.grounded)
         t2 = clock()
-        td += t1 - t0
-        to += t2 - t1
+        td.append(t1 - t0)
+        to.append(t2 - t1)
     return td, to, a.digest()
 
 
@@ -50,7 +50,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
-    print(f"{args.steps} steps x {args.repeats} repeats; microseconds per call (median of repeats)")
+    print(f"{args.steps} steps x {args.repeats} repeats; median microseconds per call")
     print(f"{'profile':<10} {'call':<8} {'python':>9} {'rust':>9} {'overhead':>9}")
     for profile, n in (("firmware", 8), ("reference", 16)):
         stream = make_stream(profile, args.steps, seed=123, n=n)
@@ -60,12 +60,12 @@ def main() -> None:
             td, to, dg_py = python_run(profile, stream)
             rd, ro, dg_rs = cgpi._cgpi._core_run(profile, *arrays)
             assert dg_py == dg_rs, "Python and Rust runs must end in the same state"
-            py_d.append(td / args.steps / 1e3)
-            py_o.append(to / args.steps / 1e3)
-            rs_d.append(rd / args.steps / 1e3)
-            rs_o.append(ro / args.steps / 1e3)
+            py_d += td
+            py_o += to
+            rs_d += rd
+            rs_o += ro
         for call, p, r in (("decide", py_d, rs_d), ("observe", py_o, rs_o)):
-            mp, mr = statistics.median(p), statistics.median(r)
+            mp, mr = np.median(p) / 1e3, np.median(r) / 1e3
             print(f"{profile:<10} {call:<8} {mp:9.2f} {mr:9.2f} {mp - mr:9.2f}")
 
 

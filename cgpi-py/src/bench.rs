@@ -21,9 +21,9 @@ struct Stream {
 
 fn run<const N: usize, const F: usize, const H: usize, const M: usize>(
     stream: &Stream,
-) -> Result<(u128, u128, u64), Failure> {
+) -> Result<(Vec<u64>, Vec<u64>, u64), Failure> {
     let mut a = Adapter::<N, F, H, M>::new(cgpi_core::Config::default())?;
-    let (mut t_decide, mut t_observe) = (0u128, 0u128);
+    let (mut t_decide, mut t_observe) = (Vec::new(), Vec::new());
     for ((s, o), &b) in stream.steps.iter().zip(&stream.outcomes).zip(&stream.begin) {
         if b {
             a.begin_episode();
@@ -35,8 +35,8 @@ fn run<const N: usize, const F: usize, const H: usize, const M: usize>(
         let report = a.observe(o)?;
         let t2 = Instant::now();
         std::hint::black_box((&scores, &report));
-        t_decide += (t1 - t0).as_nanos();
-        t_observe += (t2 - t1).as_nanos();
+        t_decide.push((t1 - t0).as_nanos() as u64);
+        t_observe.push((t2 - t1).as_nanos() as u64);
     }
     Ok((t_decide, t_observe, a.digest()))
 }
@@ -44,8 +44,8 @@ fn run<const N: usize, const F: usize, const H: usize, const M: usize>(
 /// Runs a stream on a fresh core adapter under the default configuration:
 /// `z0` `(S, n)`, `features` `(S, n, F)`, `evidence` `(S, n, 4)`, `stop`
 /// `(S,)` (-1: none), `action` `(S,)`, `grounded` `(S, 4)` (ignored after a
-/// STOP), `begin` `(S,)`. Returns total nanoseconds in `decide`, in
-/// `observe`, and the final digest.
+/// STOP), `begin` `(S,)`. Returns the nanoseconds of every `decide`, of
+/// every `observe`, and the final digest.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
 pub fn _core_run(
@@ -58,10 +58,14 @@ pub fn _core_run(
     action: PyReadonlyArray1<'_, i64>,
     grounded: PyReadonlyArray2<'_, f32>,
     begin: PyReadonlyArray1<'_, bool>,
-) -> PyResult<(u128, u128, u64)> {
+) -> PyResult<(Vec<u64>, Vec<u64>, u64)> {
     let (z0, features, evidence) = (z0.as_array(), features.as_array(), evidence.as_array());
-    let (stop, action, grounded, begin) =
-        (stop.as_array(), action.as_array(), grounded.as_array(), begin.as_array());
+    let (stop, action, grounded, begin) = (
+        stop.as_array(),
+        action.as_array(),
+        grounded.as_array(),
+        begin.as_array(),
+    );
     let mut stream = Stream {
         steps: Vec::new(),
         outcomes: Vec::new(),
@@ -72,8 +76,16 @@ pub fn _core_run(
         stream.steps.push(StepInput {
             n: z0.shape()[1],
             z0: z0.row(i).iter().copied().collect(),
-            features: features.index_axis(numpy::ndarray::Axis(0), i).iter().copied().collect(),
-            evidence: evidence.index_axis(numpy::ndarray::Axis(0), i).iter().copied().collect(),
+            features: features
+                .index_axis(numpy::ndarray::Axis(0), i)
+                .iter()
+                .copied()
+                .collect(),
+            evidence: evidence
+                .index_axis(numpy::ndarray::Axis(0), i)
+                .iter()
+                .copied()
+                .collect(),
             stop: st,
         });
         let a = action[i] as u8;
@@ -92,4 +104,3 @@ pub fn _core_run(
     })
     .py_err(py)
 }
-

@@ -83,7 +83,10 @@ fn shape_text(shape: &[usize]) -> String {
         [n] => format!("({n},)"),
         s => format!(
             "({})",
-            s.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
+            s.iter()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
         ),
     }
 }
@@ -155,7 +158,10 @@ pub fn step_input(
         Some(s) if s.is_none() => None,
         Some(s) => {
             if s.cast::<PyBool>().is_ok() {
-                return Err(Failure::input("stop", "stop: expected an index or None, got a bool"));
+                return Err(Failure::input(
+                    "stop",
+                    "stop: expected an index or None, got a bool",
+                ));
             }
             let j: i64 = s
                 .extract()
@@ -213,7 +219,10 @@ pub fn outcome(
     grounded: Option<&Bound<'_, PyAny>>,
 ) -> Result<Outcome, Failure> {
     if action.cast::<PyBool>().is_ok() {
-        return Err(Failure::input("action", "action: expected an index, got a bool"));
+        return Err(Failure::input(
+            "action",
+            "action: expected an index, got a bool",
+        ));
     }
     let a: i64 = action
         .extract()
@@ -284,7 +293,10 @@ fn to_toml(obj: &Bound<'_, PyAny>, path: &str) -> Result<toml::Value, Failure> {
         }
         return Ok(toml::Value::Table(t));
     }
-    if obj.cast::<PyList>().is_ok() || obj.cast::<PyTuple>().is_ok() || obj.cast::<PyUntypedArray>().is_ok() {
+    if obj.cast::<PyList>().is_ok()
+        || obj.cast::<PyTuple>().is_ok()
+        || obj.cast::<PyUntypedArray>().is_ok()
+    {
         let items: Vec<Bound<'_, PyAny>> = obj
             .try_iter()
             .and_then(|it| it.collect::<PyResult<Vec<_>>>())
@@ -313,7 +325,9 @@ pub fn config(obj: Option<&Bound<'_, PyAny>>, m: usize) -> Result<Config, Failur
             serde_path_to_error::deserialize::<_, FileConfig>(value).map_err(|e| {
                 let field = e.path().to_string();
                 let inner = e.into_inner().to_string();
-                let field = config_field_of(&inner).filter(|_| field == ".").unwrap_or(field);
+                let field = config_field_of(&inner)
+                    .filter(|_| field == ".")
+                    .unwrap_or(field);
                 Failure::Config(Some(field.clone()), format!("config: `{field}`: {inner}"))
             })?
         }

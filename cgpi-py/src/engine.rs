@@ -84,9 +84,6 @@ impl<A: Backend<8, 8>, B: Backend<16, 16>> Inner<A, B> {
     pub fn record(&mut self, path: &std::path::Path, writer: &str) -> Result<SharedLog, Failure> {
         dispatch!(self, s => s.record(path, writer))
     }
-    fn memory_capacity(&self) -> usize {
-        usize::from(self.dims()[4])
-    }
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -106,6 +103,16 @@ pub trait Engine {
         py: Python<'_>,
         f: impl FnOnce(&mut Inner<Self::A, Self::B>) -> Result<R, Failure> + Send,
     ) -> PyResult<R>;
+    /// `[N, F, H, K, M]`, fixed when the object is made.
+    fn fixed_dims(&self) -> [u16; 5];
+}
+
+fn profile_of(dims: [u16; 5]) -> &'static str {
+    if dims[0] == 8 {
+        "firmware"
+    } else {
+        "reference"
+    }
 }
 
 fn decide_impl<E: Engine>(
@@ -116,10 +123,8 @@ fn decide_impl<E: Engine>(
     evidence: &Bound<'_, PyAny>,
     stop: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<Scores> {
-    let (n_max, f, profile) = e.with(py, |i| {
-        let d = i.dims();
-        Ok((usize::from(d[0]), usize::from(d[1]), i.profile()))
-    })?;
+    let d = e.fixed_dims();
+    let (n_max, f, profile) = (usize::from(d[0]), usize::from(d[1]), profile_of(d));
     let input = convert::step_input(z0, features, evidence, stop, n_max, f, profile).py_err(py)?;
     let (l, p, d) = e.with(py, |i| i.decide(&input))?;
     Ok(Scores::new(py, l, p, d))
@@ -136,8 +141,12 @@ fn observe_impl<E: Engine>(
     Ok(UpdateReport::from(&r))
 }
 
-fn config_impl<E: Engine>(e: &E, py: Python<'_>, obj: Option<&Bound<'_, PyAny>>) -> PyResult<Config> {
-    let m = e.with(py, |i| Ok(i.memory_capacity()))?;
+fn config_impl<E: Engine>(
+    e: &E,
+    py: Python<'_>,
+    obj: Option<&Bound<'_, PyAny>>,
+) -> PyResult<Config> {
+    let m = usize::from(e.fixed_dims()[4]);
     convert::config(obj, m).py_err(py)
 }
 
@@ -152,6 +161,7 @@ fn config_impl<E: Engine>(e: &E, py: Python<'_>, obj: Option<&Bound<'_, PyAny>>)
 #[pyclass(frozen, module = "cgpi")]
 pub struct Adapter {
     inner: Mutex<Box<AdapterInner>>,
+    dims: [u16; 5],
 }
 
 impl Engine for Adapter {
@@ -164,10 +174,18 @@ impl Engine for Adapter {
     ) -> PyResult<R> {
         py.detach(|| f(&mut lock(&self.inner))).py_err(py)
     }
+    fn fixed_dims(&self) -> [u16; 5] {
+        self.dims
+    }
 }
 
 impl Adapter {
-    pub fn record(&self, py: Python<'_>, path: std::path::PathBuf, writer: String) -> PyResult<SharedLog> {
+    pub fn record(
+        &self,
+        py: Python<'_>,
+        path: std::path::PathBuf,
+        writer: String,
+    ) -> PyResult<SharedLog> {
         self.with(py, move |i| i.record(&path, &writer))
     }
 }
@@ -183,7 +201,9 @@ impl Adapter {
             other => {
                 return Err(Failure::input(
                     "profile",
-                    format!("profile: {other:?} is not a profile; use \"firmware\" or \"reference\""),
+                    format!(
+                        "profile: {other:?} is not a profile; use \"firmware\" or \"reference\""
+                    ),
                 )
                 .into_py(py))
             }
@@ -199,21 +219,22 @@ impl Adapter {
             })
             .py_err(py)?;
         Ok(Adapter {
+            dims: inner.dims(),
             inner: Mutex::new(inner),
         })
     }
 
     /// ``"firmware"`` or ``"reference"``.
     #[getter]
-    fn profile(&self, py: Python<'_>) -> PyResult<&'static str> {
-        self.with(py, |i| Ok(i.profile()))
+    fn profile(&self) -> &'static str {
+        profile_of(self.dims)
     }
 
     /// ``[N, F, H, K, M]``: candidates per step, features, hidden units,
     /// evidence views, memory entries.
     #[getter]
-    fn dims(&self, py: Python<'_>) -> PyResult<[u16; 5]> {
-        self.with(py, |i| Ok(i.dims()))
+    fn dims(&self) -> [u16; 5] {
+        self.dims
     }
 
     /// Phase 1 (method.md §1): scores a step with the adapted policy and
@@ -313,6 +334,7 @@ impl Adapter {
 pub struct Device {
     inner: Mutex<Option<Box<LinkInner>>>,
     port: String,
+    dims: [u16; 5],
 }
 
 impl Engine for Device {
@@ -329,10 +351,18 @@ impl Engine for Device {
         })
         .py_err(py)
     }
+    fn fixed_dims(&self) -> [u16; 5] {
+        self.dims
+    }
 }
 
 impl Device {
-    pub fn record(&self, py: Python<'_>, path: std::path::PathBuf, writer: String) -> PyResult<SharedLog> {
+    pub fn record(
+        &self,
+        py: Python<'_>,
+        path: std::path::PathBuf,
+        writer: String,
+    ) -> PyResult<SharedLog> {
         self.with(py, move |i| i.record(&path, &writer))
     }
 }
@@ -367,7 +397,10 @@ impl Device {
         config: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         if !(timeout.is_finite() && timeout > 0.0 && timeout < 3600.0) {
-            return Err(Failure::input("timeout", "timeout: must be a positive number of seconds").into_py(py));
+            return Err(
+                Failure::input("timeout", "timeout: must be a positive number of seconds")
+                    .into_py(py),
+            );
         }
         let options = LinkOptions {
             timeout: Duration::from_secs_f64(timeout),
@@ -376,6 +409,7 @@ impl Device {
         let p = port.clone();
         let inner = py.detach(move || connect(&p, baud, options)).py_err(py)?;
         let dev = Device {
+            dims: inner.dims(),
             inner: Mutex::new(Some(Box::new(inner))),
             port,
         };
@@ -393,14 +427,14 @@ impl Device {
 
     /// ``"firmware"`` or ``"reference"`` (from the device's dimensions).
     #[getter]
-    fn profile(&self, py: Python<'_>) -> PyResult<&'static str> {
-        self.with(py, |i| Ok(i.profile()))
+    fn profile(&self) -> &'static str {
+        profile_of(self.dims)
     }
 
     /// ``[N, F, H, K, M]`` of the device.
     #[getter]
-    fn dims(&self, py: Python<'_>) -> PyResult<[u16; 5]> {
-        self.with(py, |i| Ok(i.dims()))
+    fn dims(&self) -> [u16; 5] {
+        self.dims
     }
 
     /// As ``Adapter.decide``, computed on the device.

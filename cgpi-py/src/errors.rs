@@ -91,7 +91,10 @@ impl From<DecideError> for Failure {
         };
         let msg = match e {
             DecideError::NonFinite { candidate, field } => {
-                format!("{}[{candidate}]: not finite (NaN or infinity)", candidate_field(field))
+                format!(
+                    "{}[{candidate}]: not finite (NaN or infinity)",
+                    candidate_field(field)
+                )
             }
             other => format!("{field}: {other}"),
         };

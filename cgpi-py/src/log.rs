@@ -153,7 +153,8 @@ impl StepLog {
     /// Executed action per step, int64 ``(S,)``.
     #[getter]
     fn action<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
-        Array1::from_iter(self.log.steps.iter().map(|s| i64::from(s.outcome.action))).into_pyarray(py)
+        Array1::from_iter(self.log.steps.iter().map(|s| i64::from(s.outcome.action)))
+            .into_pyarray(py)
     }
 
     /// Grounded evidence per step (NaN after STOP), float32 ``(S, 4)``.
@@ -222,7 +223,13 @@ impl StepLog {
     /// Drift of each decision, float32 ``(S,)``.
     #[getter]
     fn drift<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
-        Array1::from_iter(self.log.steps.iter().map(|s| nan_or(s.scores.as_ref().map(|x| x.drift)))).into_pyarray(py)
+        Array1::from_iter(
+            self.log
+                .steps
+                .iter()
+                .map(|s| nan_or(s.scores.as_ref().map(|x| x.drift))),
+        )
+        .into_pyarray(py)
     }
 
     /// Raw credit per step, float32 ``(S,)``.
@@ -280,7 +287,10 @@ impl StepLog {
     fn step<'py>(&self, py: Python<'py>, i: isize) -> PyResult<Bound<'py, PyDict>> {
         let len = self.log.steps.len() as isize;
         let idx = if i < 0 { i + len } else { i };
-        let Some(st) = usize::try_from(idx).ok().and_then(|k| self.log.steps.get(k)) else {
+        let Some(st) = usize::try_from(idx)
+            .ok()
+            .and_then(|k| self.log.steps.get(k))
+        else {
             return Err(pyo3::exceptions::PyIndexError::new_err(format!(
                 "step {i} out of range for a log of {len} steps"
             )));
@@ -289,7 +299,10 @@ impl StepLog {
         let f = st.candidates.first().map(|c| c.features.len()).unwrap_or(0);
         let d = PyDict::new(py);
         d.set_item("begin_episode", st.begin_episode)?;
-        d.set_item("z0", PyArray1::from_iter(py, st.candidates.iter().map(|c| c.base_logit)))?;
+        d.set_item(
+            "z0",
+            PyArray1::from_iter(py, st.candidates.iter().map(|c| c.base_logit)),
+        )?;
         let mut feats = Array2::from_elem((n, f), f32::NAN);
         let mut ev = Array2::from_elem((n, 4), f32::NAN);
         for (j, c) in st.candidates.iter().enumerate() {
@@ -304,7 +317,9 @@ impl StepLog {
         d.set_item("evidence", ev.into_pyarray(py))?;
         d.set_item(
             "stop",
-            st.candidates.iter().position(|c| c.kind == CandidateKind::Stop),
+            st.candidates
+                .iter()
+                .position(|c| c.kind == CandidateKind::Stop),
         )?;
         d.set_item("action", st.outcome.action)?;
         d.set_item(
@@ -327,7 +342,13 @@ impl StepLog {
 
 impl StepLog {
     fn n(&self) -> usize {
-        let from_steps = self.log.steps.iter().map(|s| s.candidates.len()).max().unwrap_or(0);
+        let from_steps = self
+            .log
+            .steps
+            .iter()
+            .map(|s| s.candidates.len())
+            .max()
+            .unwrap_or(0);
         usize::from(self.log.header.dims[0]).max(from_steps)
     }
 

@@ -82,8 +82,16 @@ impl Scores {
     fn __repr__(&self, py: Python<'_>) -> String {
         format!(
             "Scores(logits={}, probs={}, drift={})",
-            self.logits.bind(py).repr().map(|r| r.to_string()).unwrap_or_default(),
-            self.probs.bind(py).repr().map(|r| r.to_string()).unwrap_or_default(),
+            self.logits
+                .bind(py)
+                .repr()
+                .map(|r| r.to_string())
+                .unwrap_or_default(),
+            self.probs
+                .bind(py)
+                .repr()
+                .map(|r| r.to_string())
+                .unwrap_or_default(),
             self.drift
         )
     }

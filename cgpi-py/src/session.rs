@@ -223,9 +223,7 @@ impl<B: Backend<N, F>, const N: usize, const F: usize> Session<B, N, F> {
                     .map_err(|_| Failure::Log("step log lock poisoned".into()))?;
                 if let Some(w) = guard.as_mut() {
                     w.step(&record).map_err(|e| {
-                        Failure::Log(format!(
-                            "the step was applied but could not be logged: {e}"
-                        ))
+                        Failure::Log(format!("the step was applied but could not be logged: {e}"))
                     })?;
                 }
             }

@@ -69,17 +69,31 @@ def test_python_log_replays_bit_for_bit(tmp_path, cgpi_bin, profile):
 
 
 def test_a_tampered_log_diverges(tmp_path, cgpi_bin):
-    # The check is real: change one logged output bit and replay finds it.
+    # The check is real: one logged output moved by one ulp (through the
+    # CLI's JSON export/import, which keeps logged outputs) is found.
     a = cgpi.Adapter()
     path = tmp_path / "t.cgpilog"
     with cgpi.StepLogWriter(path, a):
         run_stream(a, make_stream("firmware", 12, seed=2))
-    raw = bytearray(path.read_bytes())
+    jl = tmp_path / "t.jsonl"
+    subprocess.run([str(cgpi_bin), "export", str(path), "-o", str(jl)], check=True, timeout=60)
+    lines = jl.read_text().splitlines()
+    step5 = json.loads(lines[6])
+    p = np.float32(step5["scores"]["probs"][0])
+    step5["scores"]["probs"][0] = float(np.nextafter(p, np.float32(1)))
+    lines[6] = json.dumps(step5)
+    jl.write_text("\n".join(lines) + "\n")
+    tampered = tmp_path / "tampered.cgpilog"
+    subprocess.run([str(cgpi_bin), "import", str(jl), "-o", str(tampered)], check=True, timeout=60)
+    out = replay(cgpi_bin, tampered, "--check")
+    assert out.returncode == 1, out.stdout + out.stderr
+    assert "step 5: scores.probs[0] differs" in out.stdout
+
+    raw = path.read_bytes()
     lg = cgpi.read_step_log(path)
-    # Find the last step's drift bytes and flip its lowest bit via re-encoding
-    # is format work; instead cut the file mid-record: replay reads what is complete.
+    # Cut mid-record (power loss): the complete records are kept and replay.
     cut = tmp_path / "cut.cgpilog"
-    cut.write_bytes(bytes(raw[:-5]))
+    cut.write_bytes(raw[:-5])
     lc = cgpi.read_step_log(cut)
     assert len(lc) == len(lg) - 1 and "cut off" in lc.truncated
     out = replay(cgpi_bin, cut, "--check")
@@ -91,8 +105,8 @@ def test_a_tampered_log_diverges(tmp_path, cgpi_bin):
     p.write_bytes(bytes(bad))
     with pytest.raises(cgpi.StepLogError, match="step record 11"):
         cgpi.read_step_log(p)
+    (tmp_path / "x").write_bytes(b"nothing")
     with pytest.raises(cgpi.StepLogError, match="bad magic"):
-        (tmp_path / "x").write_bytes(b"nothing")
         cgpi.read_step_log(tmp_path / "x")
 
 
