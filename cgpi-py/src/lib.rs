@@ -11,7 +11,7 @@
 //! Modules: [`convert`] (NumPy arrays and configuration dicts in),
 //! [`results`] (what comes out), [`session`] (the backend trait and the
 //! recording), [`engine`] (the Python classes), [`log`] (step logs),
-//! [`errors`] (exceptions), [`bench`] (the pure-Rust run for the benchmark).
+//! [`errors`] (exceptions), [`bench`](mod@bench) (the pure-Rust run for the benchmark).
 
 use pyo3::prelude::*;
 
