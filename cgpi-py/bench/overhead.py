@@ -9,7 +9,7 @@ both profiles, and checks that both runs end in the same state digest.
 
 Prints per profile and call the median time per call (over all calls of all
 repeats; the median is robust to preemption on a busy machine) from Python
-and from Rust, and their difference: the binding's overhead (argument
+and from Rust, the minimum of each, and their differences: the binding's overhead (argument
 checks and conversion, result objects and NumPy arrays, releasing the GIL).
 """
 
@@ -50,8 +50,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
-    print(f"{args.steps} steps x {args.repeats} repeats; median microseconds per call")
-    print(f"{'profile':<10} {'call':<8} {'python':>9} {'rust':>9} {'overhead':>9}")
+    print(f"{args.steps} steps x {args.repeats} repeats; microseconds per call, median (and minimum)")
+    print(f"{'profile':<10} {'call':<8} {'python':>18} {'rust':>18} {'overhead':>18}")
     for profile, n in (("firmware", 8), ("reference", 16)):
         stream = make_stream(profile, args.steps, seed=123, n=n)
         arrays = stream_arrays(stream)
@@ -66,7 +66,9 @@ def main() -> None:
             rs_o += ro
         for call, p, r in (("decide", py_d, rs_d), ("observe", py_o, rs_o)):
             mp, mr = np.median(p) / 1e3, np.median(r) / 1e3
-            print(f"{profile:<10} {call:<8} {mp:9.2f} {mr:9.2f} {mp - mr:9.2f}")
+            lp, lr = np.min(p) / 1e3, np.min(r) / 1e3
+            print(f"{profile:<10} {call:<8} {mp:9.2f} ({lp:6.2f}) {mr:9.2f} ({lr:6.2f}) "
+                  f"{mp - mr:9.2f} ({lp - lr:6.2f})")
 
 
 if __name__ == "__main__":
