@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 
 use cgpi_core::CandidateKind;
-use cgpi_host::steplog::StepLog as HostLog;
+use cgpi_host::steplog::{Oracle, StepLog as HostLog};
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
 use pyo3::prelude::*;
@@ -65,16 +65,29 @@ impl StepLogWriter {
     /// Whether the log was closed.
     #[getter]
     fn closed(&self) -> bool {
-        self.log.lock().map(|l| l.is_none()).unwrap_or(true)
+        self.log.lock().map(|l| l.writer.is_none()).unwrap_or(true)
     }
 
     /// Stops recording and closes the file (every record is already on disk).
     fn close(&self, py: Python<'_>) {
         py.detach(|| {
             if let Ok(mut l) = self.log.lock() {
-                l.take();
+                l.writer.take();
             }
         })
+    }
+
+    /// Ground truth for post-hoc diagnostics (CPC, WUR in ``cgpi replay``),
+    /// attached to the next recorded step and never shown to the adapter:
+    /// the executed action's one-step geodesic progress and the distance to
+    /// the goal after it.
+    fn set_oracle(&self, progress: f32, distance_to_goal: f32) {
+        if let Ok(mut l) = self.log.lock() {
+            l.oracle = Some(Oracle {
+                progress,
+                distance_to_goal,
+            });
+        }
     }
 
     fn __enter__(slf: Py<Self>) -> Py<Self> {

@@ -13,7 +13,9 @@ use std::sync::{Arc, Mutex};
 use cgpi_core::profile::{FirmwareAdapter, ReferenceAdapter};
 use cgpi_core::{Adapter, Candidate, Config, Counters, Outcome, Scores, UpdateReport};
 use cgpi_host::link::{Link, SerialTransport};
-use cgpi_host::steplog::{LogCandidate, LogHeader, LogScores, LogWriter, StepRecord, LOG_VERSION};
+use cgpi_host::steplog::{
+    LogCandidate, LogHeader, LogScores, LogWriter, Oracle, StepRecord, LOG_VERSION,
+};
 
 use crate::errors::Failure;
 
@@ -121,9 +123,16 @@ macro_rules! link_backend {
 link_backend!(8, 8, FirmwareAdapter);
 link_backend!(16, 16, ReferenceAdapter);
 
-/// A step log being written: shared by the `StepLogWriter` object (which can
-/// close it) and the adapter or device it records.
-pub type SharedLog = Arc<Mutex<Option<LogWriter<BufWriter<File>>>>>;
+/// A step log being written (`None` once closed) and the oracle fields for
+/// the next record.
+pub struct LogSlot {
+    pub writer: Option<LogWriter<BufWriter<File>>>,
+    pub oracle: Option<Oracle>,
+}
+
+/// Shared by the `StepLogWriter` object (which can close it and set oracle
+/// fields) and the adapter or device it records.
+pub type SharedLog = Arc<Mutex<LogSlot>>;
 
 /// What a recording needs between `decide` and `observe`.
 pub struct Recording {
@@ -150,7 +159,7 @@ impl<B: Backend<N, F>, const N: usize, const F: usize> Session<B, N, F> {
         let open = self
             .recording
             .as_ref()
-            .map(|r| r.log.lock().map(|l| l.is_some()).unwrap_or(false))
+            .map(|r| r.log.lock().map(|l| l.writer.is_some()).unwrap_or(false))
             .unwrap_or(false);
         if !open {
             self.recording = None;
@@ -174,7 +183,10 @@ impl<B: Backend<N, F>, const N: usize, const F: usize> Session<B, N, F> {
         };
         let w = LogWriter::create(path, &header)
             .map_err(|e| Failure::Log(format!("{}: {e}", path.display())))?;
-        let log: SharedLog = Arc::new(Mutex::new(Some(w)));
+        let log: SharedLog = Arc::new(Mutex::new(LogSlot {
+            writer: Some(w),
+            oracle: None,
+        }));
         self.recording = Some(Recording {
             log: log.clone(),
             pending: None,
@@ -209,19 +221,20 @@ impl<B: Backend<N, F>, const N: usize, const F: usize> Session<B, N, F> {
         if let Some(r) = self.recording_open() {
             if let Some((begin, candidates, scores)) = r.pending.take() {
                 r.begin_next = false;
+                let mut guard = r
+                    .log
+                    .lock()
+                    .map_err(|_| Failure::Log("step log lock poisoned".into()))?;
+                let slot = &mut *guard;
                 let record = StepRecord {
                     begin_episode: begin,
                     candidates,
                     outcome: *o,
                     scores: Some(scores),
                     report: Some(report),
-                    oracle: None,
+                    oracle: slot.oracle.take(),
                 };
-                let mut guard = r
-                    .log
-                    .lock()
-                    .map_err(|_| Failure::Log("step log lock poisoned".into()))?;
-                if let Some(w) = guard.as_mut() {
+                if let Some(w) = slot.writer.as_mut() {
                     w.step(&record).map_err(|e| {
                         Failure::Log(format!("the step was applied but could not be logged: {e}"))
                     })?;

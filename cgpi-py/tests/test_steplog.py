@@ -138,3 +138,21 @@ def test_writer_errors(tmp_path):
     with pytest.raises(cgpi.InputError) as info:
         cgpi.StepLogWriter(tmp_path / "x.cgpilog", object())
     assert info.value.field == "source"
+
+
+def test_oracle_fields_reach_the_replay_diagnostics(tmp_path, cgpi_bin):
+    stream = make_stream("firmware", 30, seed=13)
+    a = cgpi.Adapter()
+    path = tmp_path / "o.cgpilog"
+    with cgpi.StepLogWriter(path, a) as log:
+        for i, s in enumerate(stream):
+            if s.begin:
+                a.begin_episode()
+            a.decide(s.z0, s.features, s.evidence, stop=s.stop)
+            log.set_oracle(progress=0.25 * (i % 3) - 0.25, distance_to_goal=3.0)
+            a.observe(s.action, s.grounded)
+    lg = cgpi.read_step_log(path)
+    assert lg.step(5)["oracle_progress"] == 0.25 and lg.step(5)["oracle_distance_to_goal"] == 3.0
+    out = replay(cgpi_bin, path, "--check")
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "CPC" in out.stdout and "n/a" not in out.stdout
