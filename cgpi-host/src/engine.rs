@@ -12,7 +12,7 @@ use cgpi_core::{Adapter, Candidate, Outcome, Scores, UpdateReport};
 use crate::link::{Link, LinkError, Transport};
 use crate::steplog::{
     Checkpoint, LogCandidate, LogError, LogHeader, LogScores, LogWriter, Oracle, StepLog,
-    StepRecord, LOG_VERSION,
+    StepRecord,
 };
 
 /// An error of an engine: the adapter refused the input, or the link failed.
@@ -265,14 +265,12 @@ impl<E, W: Write> Recorder<E, W> {
         let log = match out {
             None => None,
             Some(out) => {
-                let header = LogHeader {
-                    version: LOG_VERSION,
-                    numerics: cgpi_core::NUMERICS_VERSION,
-                    dims: engine.dims(),
-                    config: engine.config()?,
-                    initial_state: initial_state.clone(),
-                    writer: writer.to_string(),
-                };
+                let header = LogHeader::new(
+                    engine.dims(),
+                    engine.config()?,
+                    initial_state.clone(),
+                    writer.to_string(),
+                );
                 Some(LogWriter::new(out, &header)?)
             }
         };

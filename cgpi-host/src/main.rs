@@ -17,7 +17,7 @@ use cgpi_host::json::{unhex, JsonHeader, JsonStep};
 use cgpi_host::link::{Link, LinkOptions, SerialTransport};
 use cgpi_host::replay::replay;
 use cgpi_host::sim_commands as commands;
-use cgpi_host::steplog::{LogHeader, LogWriter, StepLog, LOG_VERSION};
+use cgpi_host::steplog::{LogHeader, LogWriter, StepLog};
 use cgpi_sim::agent::PerceptionParams;
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -466,18 +466,16 @@ fn import_with<const N: usize, const F: usize, const H: usize, const M: usize>(
             &unhex(&header.initial_state).map_err(|e| Failure(2, format!("initial_state: {e}")))?,
         )?
     };
-    let log_header = LogHeader {
-        version: LOG_VERSION,
-        numerics: cgpi_core::NUMERICS_VERSION,
-        dims: Adapter::<N, F, H, M>::DIMS,
-        config: *adapter.config(),
-        initial_state: Engine::<N, F>::state(&mut adapter)?,
-        writer: if header.writer.is_empty() {
+    let log_header = LogHeader::new(
+        Adapter::<N, F, H, M>::DIMS,
+        *adapter.config(),
+        Engine::<N, F>::state(&mut adapter)?,
+        if header.writer.is_empty() {
             concat!("cgpi import ", env!("CARGO_PKG_VERSION")).to_string()
         } else {
             header.writer.clone()
         },
-    };
+    );
     let mut w = LogWriter::create(output, &log_header)?;
     let mut computed = 0;
     for (i, js) in steps.iter().enumerate() {

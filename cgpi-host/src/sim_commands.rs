@@ -22,9 +22,7 @@ use cgpi_sim::run::{
     run, run_with_steps, Method, MethodSpec, RunOptions, RunRecord, SimAdapter, SimStep,
 };
 
-use crate::steplog::{
-    LogCandidate, LogError, LogHeader, LogScores, LogWriter, StepRecord, LOG_VERSION,
-};
+use crate::steplog::{LogCandidate, LogError, LogHeader, LogScores, LogWriter, StepRecord};
 
 /// Counterfactual horizon `H` (`method.md` §7).
 pub const HORIZON: u32 = 3;
@@ -90,14 +88,12 @@ pub fn run_logged(
         .map(|s| s.len())
         .unwrap_or(0);
     state.truncate(n);
-    let header = LogHeader {
-        version: LOG_VERSION,
-        numerics: cgpi_core::NUMERICS_VERSION,
-        dims: SimAdapter::DIMS,
-        config: *cfg,
-        initial_state: state,
-        writer: concat!("cgpi simulator ", env!("CARGO_PKG_VERSION")).to_string(),
-    };
+    let header = LogHeader::new(
+        SimAdapter::DIMS,
+        *cfg,
+        state,
+        concat!("cgpi simulator ", env!("CARGO_PKG_VERSION")).to_string(),
+    );
     let mut writer = LogWriter::new(out, &header)?;
     let mut error = None;
     let mut sink = |step: &SimStep| {

@@ -61,6 +61,21 @@ pub struct LogHeader {
     pub writer: String,
 }
 
+impl LogHeader {
+    /// The header every writer of this build writes: the current format and
+    /// numerics versions, and what the caller knows of the adapter.
+    pub fn new(dims: [u16; 5], config: Config, initial_state: Vec<u8>, writer: String) -> Self {
+        LogHeader {
+            version: LOG_VERSION,
+            numerics: cgpi_core::NUMERICS_VERSION,
+            dims,
+            config,
+            initial_state,
+            writer,
+        }
+    }
+}
+
 /// A candidate as logged (features as a list, whatever `F` is).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LogCandidate {
