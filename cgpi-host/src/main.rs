@@ -18,7 +18,7 @@ use cgpi_host::link::{Link, LinkOptions, SerialTransport};
 use cgpi_host::replay::replay;
 use cgpi_host::sim_commands as commands;
 use cgpi_host::steplog::{LogHeader, LogWriter, StepLog, LOG_VERSION};
-use cgpi_sim::agent::PerceptionParams;
+use cgpi_sim::agent::{PerceptionParams, Premises};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -42,8 +42,30 @@ enum Command {
     Eval(EvalArgs),
     /// SR gain of CGPI over the frozen backbone against shift strength and evidence noise.
     Sweep(SweepArgs),
+    /// Calibration report of the simulated world (issue 11): targets, achieved values, parameters.
+    Calibrate {
+        /// The shared Matterport3D directory (connectivity/, R2R_train.json, R2R_val_seen.json).
+        #[arg(long)]
+        mp3d: Option<PathBuf>,
+        #[arg(long, value_delimiter = ',', default_value = "101,102,103")]
+        seeds: Vec<u64>,
+        #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+        report_seeds: Vec<u64>,
+        #[arg(long, default_value_t = 200)]
+        episodes: usize,
+        #[arg(long, default_value_t = 300)]
+        r2r_episodes: usize,
+        /// Run the staged grid search first and report its result.
+        #[arg(long)]
+        search: bool,
+        #[arg(long)]
+        json: bool,
+    },
     /// The grid search that chose CGPI's defaults, on tuning worlds only.
     Tune {
+        /// World premises: calibrated or original.
+        #[arg(long, default_value = "calibrated")]
+        world: Premises,
         #[arg(long, default_value_t = 120)]
         episodes: usize,
         /// Tuning seeds (disjoint from the evaluation seeds 1..=5).
@@ -100,12 +122,15 @@ struct DemoArgs {
     /// Output directory for the step log, summary.json and the SVG plots.
     #[arg(long, default_value = "target/cgpi-demo")]
     out: PathBuf,
-    /// Strength of the unseen worlds' backbone shift.
-    #[arg(long, default_value_t = PerceptionParams::default().shift)]
-    shift: f32,
-    /// Noise of the grounded evidence.
-    #[arg(long, default_value_t = PerceptionParams::default().grounded_noise)]
-    noise: f32,
+    /// World premises: calibrated (fitted to the published baselines) or original (before issue 11).
+    #[arg(long, default_value = "calibrated")]
+    world: Premises,
+    /// Strength of the unseen worlds' backbone shift (default: the world's).
+    #[arg(long)]
+    shift: Option<f32>,
+    /// Noise of the grounded evidence (default: the world's).
+    #[arg(long)]
+    noise: Option<f32>,
 }
 
 #[derive(Args)]
@@ -130,6 +155,12 @@ struct EvalArgs {
     /// CGPI configuration (TOML) instead of the defaults.
     #[arg(long)]
     config: Option<PathBuf>,
+    /// World premises: calibrated (fitted to the published baselines) or original (before issue 11).
+    #[arg(long, default_value = "calibrated")]
+    world: Premises,
+    /// Run the stream on seen-like worlds (no shift) instead of unseen ones.
+    #[arg(long)]
+    seen: bool,
     /// Machine-readable output.
     #[arg(long)]
     json: bool,
@@ -145,6 +176,9 @@ struct SweepArgs {
     shifts: Vec<f32>,
     #[arg(long, value_delimiter = ',', default_value = "0.15,0.3,0.6,1.2")]
     noises: Vec<f32>,
+    /// World premises: calibrated or original.
+    #[arg(long, default_value = "calibrated")]
+    world: Premises,
     /// Write sweep.svg and sweep.json here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -586,7 +620,8 @@ fn eval(a: EvalArgs) -> Result<()> {
         &a.seeds,
         base,
         a.json,
-        PerceptionParams::default(),
+        a.world.params(),
+        a.seen,
     )
     .map_err(|e| Failure(2, e))
 }
@@ -657,25 +692,51 @@ fn info(device: PathBuf, baud: u32, json: bool) -> Result<()> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Demo(a) => commands::demo(
-            a.episodes,
-            a.seed,
-            &a.out,
-            PerceptionParams {
-                shift: a.shift,
-                grounded_noise: a.noise,
-                ..PerceptionParams::default()
-            },
-        )
+        Command::Demo(a) => commands::demo(a.episodes, a.seed, &a.out, {
+            let p = a.world.params();
+            let p = PerceptionParams {
+                shift: a.shift.unwrap_or(p.shift),
+                ..p
+            };
+            match a.noise {
+                Some(n) => p.with_grounded_noise(n),
+                None => p,
+            }
+        })
         .map_err(|e| Failure(2, e)),
         Command::Eval(a) => eval(a),
-        Command::Sweep(a) => {
-            commands::sweep(a.episodes, &a.seeds, &a.shifts, &a.noises, a.out.as_deref())
-                .map_err(|e| Failure(2, e))
-        }
-        Command::Tune { episodes, seeds } => {
-            commands::tune(episodes, &seeds).map_err(|e| Failure(2, e))
-        }
+        Command::Sweep(a) => commands::sweep(
+            a.episodes,
+            &a.seeds,
+            &a.shifts,
+            &a.noises,
+            a.world.params(),
+            a.out.as_deref(),
+        )
+        .map_err(|e| Failure(2, e)),
+        Command::Calibrate {
+            mp3d,
+            seeds,
+            report_seeds,
+            episodes,
+            r2r_episodes,
+            search,
+            json,
+        } => commands::calibrate(&commands::CalibrateOptions {
+            mp3d,
+            seeds,
+            report_seeds,
+            episodes,
+            r2r_episodes,
+            search,
+            json,
+        })
+        .map_err(|e| Failure(2, e)),
+        Command::Tune {
+            world,
+            episodes,
+            seeds,
+        } => commands::tune(episodes, &seeds, world.params()).map_err(|e| Failure(2, e)),
         Command::Replay(a) => replay_cmd(a),
         Command::Export { log, output } => export(log, output),
         Command::Import { input, output } => import(input, output),

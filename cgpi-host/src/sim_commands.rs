@@ -1,4 +1,4 @@
-//! The simulator's commands: `cgpi demo`, `cgpi eval`, `cgpi sweep`, `cgpi tune`.
+//! The simulator's commands: `cgpi demo`, `cgpi eval`, `cgpi sweep`, `cgpi tune`, `cgpi calibrate`.
 //!
 //! Owns: what each command runs, prints and writes. Must not touch: the
 //! simulation itself (`cgpi_sim::run`, `cgpi_sim::eval`).
@@ -11,10 +11,10 @@ use cgpi_core::Config;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 
-use cgpi_sim::agent::PerceptionParams;
+use cgpi_sim::agent::{PerceptionParams, Premises};
 use cgpi_sim::eval::{
-    all_methods, builtin_suite, evaluate, mp3d_suite, render_tables, score, successes,
-    suite_config, MethodRow, Suite,
+    all_methods, builtin_suite, builtin_suite_in, evaluate, render_tables, score, successes,
+    suite_config, MethodRow, Mp3dData, Suite,
 };
 use cgpi_sim::metrics::{running_mean, Ci95};
 use cgpi_sim::plot::{LineChart, ScatterPlot};
@@ -255,16 +255,19 @@ pub enum WorldSource {
 
 fn make_suite(
     src: &WorldSource,
+    data: Option<&Mp3dData>,
     seed: u64,
     perception: &PerceptionParams,
+    seen: bool,
 ) -> Result<Suite, String> {
-    match src {
-        WorldSource::Builtin { episodes } => Ok(builtin_suite(seed, *episodes, perception)),
-        WorldSource::Mp3d {
-            connectivity,
-            episodes,
-            limit,
-        } => mp3d_suite(connectivity, episodes, seed, *limit, perception),
+    match (src, data) {
+        (WorldSource::Builtin { episodes }, _) => {
+            Ok(builtin_suite_in(seed, *episodes, perception, seen))
+        }
+        (WorldSource::Mp3d { limit, .. }, Some(d)) => {
+            Ok(d.suite(seed, *limit, perception, seen, false))
+        }
+        (WorldSource::Mp3d { .. }, None) => Err("Matterport3D data not loaded".into()),
     }
 }
 
@@ -276,7 +279,16 @@ pub fn eval(
     base: Config,
     json_out: bool,
     perception: PerceptionParams,
+    seen: bool,
 ) -> Result<(), String> {
+    let data = match src {
+        WorldSource::Mp3d {
+            connectivity,
+            episodes,
+            ..
+        } => Some(Mp3dData::load(connectivity, episodes)?),
+        WorldSource::Builtin { .. } => None,
+    };
     let known: Vec<String> = all_methods(Config::default())
         .into_iter()
         .map(|m| m.name)
@@ -295,7 +307,7 @@ pub fn eval(
     let n = (pick(base).len() * seeds.len()) as u64;
     let progress = bar(n, "runs");
     let (name, rows) = evaluate(
-        &|s| make_suite(src, s, &perception),
+        &|s| make_suite(src, data.as_ref(), s, &perception, seen),
         &pick,
         base,
         seeds,
@@ -305,10 +317,13 @@ pub fn eval(
     )?;
     progress.finish_and_clear();
     if json_out {
-        let v = json!({ "suite": name, "seeds": seeds, "perception": perception, "base_config": base, "rows": rows });
+        let v = json!({ "suite": name, "seeds": seeds, "world": perception.premises, "perception": perception, "base_config": base, "rows": rows });
         println!("{v}");
     } else {
-        println!("{name}; seeds {seeds:?}; mean ± 95% interval over seeds\n");
+        println!(
+            "{name}; world {}; seeds {seeds:?}; mean ± 95% interval over seeds\n",
+            perception.premises
+        );
         println!("{}", render_tables(&rows));
     }
     Ok(())
@@ -320,6 +335,7 @@ pub fn sweep(
     seeds: &[u64],
     shifts: &[f32],
     noises: &[f32],
+    world: PerceptionParams,
     out: Option<&Path>,
 ) -> Result<(), String> {
     let progress = bar(
@@ -341,11 +357,18 @@ pub fn sweep(
     for &shift in shifts {
         table += &format!("| {shift} |");
         for (ni, &noise) in noises.iter().enumerate() {
-            let perception = PerceptionParams {
-                shift,
-                grounded_noise: noise,
-                hypothesis_noise: (2.0 * noise).max(PerceptionParams::default().hypothesis_noise),
-                ..PerceptionParams::default()
+            // Original: the hypothesis at least twice as noisy as the grounded evidence.
+            // Calibrated: the fitted hypothesis noise, the nuisance tied to the grounded noise.
+            let perception = match world.premises {
+                Premises::Original => PerceptionParams {
+                    shift,
+                    grounded_noise: noise,
+                    hypothesis_noise: (2.0 * noise).max(world.hypothesis_noise),
+                    ..world
+                },
+                Premises::Calibrated => {
+                    PerceptionParams { shift, ..world }.with_grounded_noise(noise)
+                }
             };
             let mut gains = Vec::new();
             for &seed in seeds {
@@ -415,8 +438,7 @@ pub fn sweep(
 
 /// `cgpi tune`: a small grid search of CGPI's hyperparameters on tuning
 /// worlds (generated houses with seeds disjoint from every evaluation seed).
-pub fn tune(episodes: usize, seeds: &[u64]) -> Result<(), String> {
-    let perception = PerceptionParams::default();
+pub fn tune(episodes: usize, seeds: &[u64], perception: PerceptionParams) -> Result<(), String> {
     let grid_delta_a = [0.1f32, 0.2, 0.4];
     let grid_delta_kl = [0.1f32, 0.3, 1.0];
     let grid_lr = [0.01f32, 0.05];
@@ -480,6 +502,152 @@ pub fn tune(episodes: usize, seeds: &[u64]) -> Result<(), String> {
             c.optimizer,
             100.0 * spl
         );
+    }
+    Ok(())
+}
+
+/// Where `cgpi calibrate` finds the R2R data (train for tuning, val_seen for the report).
+pub struct CalibrateOptions {
+    pub mp3d: Option<PathBuf>,
+    pub seeds: Vec<u64>,
+    pub report_seeds: Vec<u64>,
+    pub episodes: usize,
+    pub r2r_episodes: usize,
+    pub search: bool,
+    pub json: bool,
+}
+
+fn fmt_ci(c: &Ci95, digits: usize) -> String {
+    match (c.mean, c.half_width) {
+        (Some(m), Some(h)) => format!("{m:.*} ± {h:.*}", digits, digits),
+        (Some(m), None) => format!("{m:.*}", digits),
+        _ => "n/a".into(),
+    }
+}
+
+/// `cgpi calibrate`: the calibration report (targets, achieved values with
+/// 95% intervals on tuning worlds, the parameters) and, with `--search`, the
+/// search that chose them.
+pub fn calibrate(o: &CalibrateOptions) -> Result<(), String> {
+    use cgpi_sim::calibrate::{
+        measure, search, search_size, Scope, Source, PREDICTED, SEARCH_START, TARGETS,
+    };
+
+    let train = match &o.mp3d {
+        Some(dir) => Some(Mp3dData::load(
+            &dir.join("connectivity"),
+            &dir.join("R2R_train.json"),
+        )?),
+        None => None,
+    };
+    let val_seen = match &o.mp3d {
+        Some(dir) => Some(Mp3dData::load(
+            &dir.join("connectivity"),
+            &dir.join("R2R_val_seen.json"),
+        )?),
+        None => None,
+    };
+    let mut tuning = vec![Source::Houses {
+        episodes: o.episodes,
+    }];
+    if let Some(d) = &train {
+        tuning.push(Source::R2r {
+            data: d,
+            limit: o.r2r_episodes,
+            shuffle: true,
+        });
+    }
+    let mut params = PerceptionParams::calibrated();
+    let mut search_log = Vec::new();
+    if o.search {
+        let progress = bar((search_size() * tuning.len()) as u64, "grid points");
+        let (p, log) = search(&tuning, &o.seeds, SEARCH_START, &|| progress.inc(1));
+        progress.finish_and_clear();
+        params = p;
+        search_log = log;
+    }
+    let mut sections = Vec::new();
+    for s in &tuning {
+        sections.push((
+            "tuning",
+            s.name(),
+            o.seeds.clone(),
+            measure(s, &params, &o.seeds, Scope::ALL),
+        ));
+    }
+    let report_houses = Source::Houses {
+        episodes: o.episodes,
+    };
+    sections.push((
+        "report",
+        report_houses.name(),
+        o.report_seeds.clone(),
+        measure(&report_houses, &params, &o.report_seeds, Scope::ALL),
+    ));
+    if let Some(d) = &val_seen {
+        let s = Source::R2r {
+            data: d,
+            limit: usize::MAX,
+            shuffle: false,
+        };
+        sections.push((
+            "report",
+            s.name(),
+            o.report_seeds.clone(),
+            measure(&s, &params, &o.report_seeds, Scope::ALL),
+        ));
+    }
+    if o.json {
+        let v = json!({
+            "params": params,
+            "targets": TARGETS,
+            "predicted_published": PREDICTED.iter().map(|p| json!({"key": p.0, "what": p.1, "published": p.2, "source": p.3})).collect::<Vec<_>>(),
+            "sections": sections.iter().map(|(role, name, seeds, m)| json!({"role": role, "source": name, "seeds": seeds, "measured": m.values.iter().map(|(k, v, c)| json!({"key": k, "per_seed": v, "ci95": c})).collect::<Vec<_>>()})).collect::<Vec<_>>(),
+            "search": search_log,
+        });
+        println!("{v}");
+        return Ok(());
+    }
+    println!(
+        "world premises: calibrated; parameters:\n{}\n",
+        serde_json::to_string_pretty(&params).map_err(|e| e.to_string())?
+    );
+    for (role, name, seeds, m) in &sections {
+        println!("## {role}: {name}, seeds {seeds:?} (mean ± 95% interval over seeds)\n");
+        println!("| target | published | aim | measured | met |\n|---|---|---|---|---|");
+        for t in TARGETS {
+            let c = m.get(t.key);
+            let (cell, met) = match c {
+                Some(c) => (
+                    fmt_ci(c, if t.key.starts_with("cpc") { 3 } else { 1 }),
+                    c.mean.map_or("n/a", |x| {
+                        if (x - t.aim).abs() <= t.tolerance {
+                            "yes"
+                        } else {
+                            "no"
+                        }
+                    }),
+                ),
+                None => ("n/a".into(), "n/a"),
+            };
+            println!(
+                "| {} | {} ({}) | {} ± {} | {} | {} |",
+                t.what, t.published, t.source, t.aim, t.tolerance, cell, met
+            );
+        }
+        println!("\n| prediction (not fitted) | published | measured |\n|---|---|---|");
+        for (k, what, published, src) in PREDICTED {
+            let cell = m.get(k).map_or("n/a".into(), |c| {
+                fmt_ci(c, if k.starts_with("cpc") { 3 } else { 1 })
+            });
+            println!("| {what} | {published} ({src}) | {cell} |");
+        }
+        for k in ["wur_absolute_hypothesis", "wur_grounded_evidence"] {
+            if let Some(c) = m.get(k) {
+                println!("| {k} (%) | | {} |", fmt_ci(c, 1));
+            }
+        }
+        println!();
     }
     Ok(())
 }

@@ -81,3 +81,59 @@ fn eval_runs_on_matterport_format_files_and_reports_json() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("nonsense"));
 }
+
+#[test]
+fn calibrate_reports_targets_measurements_and_parameters() {
+    let o = cgpi(&[
+        "calibrate",
+        "--episodes",
+        "12",
+        "--seeds",
+        "101,102",
+        "--report-seeds",
+        "1,2",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["params"]["premises"], "calibrated");
+    let targets: Vec<&str> = v["targets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["key"].as_str().unwrap())
+        .collect();
+    assert!(targets.contains(&"frozen_seen_sr") && targets.contains(&"cpc_grounded_evidence"));
+    let sections = v["sections"].as_array().unwrap();
+    // Tuning on generated houses, report on generated houses (no --mp3d).
+    assert_eq!(sections.len(), 2);
+    assert_eq!(sections[0]["role"], "tuning");
+    assert_eq!(sections[0]["seeds"], serde_json::json!([101, 102]));
+    for s in sections {
+        let keys: Vec<&str> = s["measured"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| m["key"].as_str().unwrap())
+            .collect();
+        for k in targets.iter().chain(&["cpc_cgpi", "cgpi_unseen_sr"]) {
+            assert!(keys.contains(k), "{k} missing from {keys:?}");
+        }
+    }
+    // The earlier premises stay runnable by name.
+    let e = cgpi(&[
+        "eval",
+        "--world",
+        "original",
+        "--count",
+        "6",
+        "--seeds",
+        "1",
+        "--methods",
+        "frozen",
+    ]);
+    assert!(e.status.success(), "{}", String::from_utf8_lossy(&e.stderr));
+    assert!(String::from_utf8_lossy(&e.stdout).contains("world original"));
+    let bad = cgpi(&["eval", "--world", "nonsense"]);
+    assert_eq!(bad.status.code(), Some(2));
+}

@@ -5,33 +5,114 @@
 //! evidence after a move. Must not touch: the adapter; it only produces what
 //! a real perception computer would send.
 //!
-//! # Premises (written down before any CGPI result was looked at)
+//! Two named premise sets ([`Premises`]) are kept, so that earlier results
+//! stay reproducible: `calibrated` (the default since issue 11) and
+//! `original` (the premises every result before issue 11 was measured
+//! under). Both are written down here before any result was looked at; the
+//! calibrated set's numeric parameters were then fitted on tuning worlds
+//! only (`cgpi calibrate`, `calibrate.rs`), never on CGPI.
+//!
+//! # Premises shared by both sets
 //!
 //! * **True local consequence.** Moving `u -> v` has normalised progress
 //!   `q = (d(u, goal) - d(v, goal)) / |uv|` in `[-1, 1]` (geodesic `d`). STOP
 //!   at `u` is right when `d(u, goal) < 3 m`.
+//! * **Evidence views.** The four views (Goal, Progress, Grounding, Risk)
+//!   have their own gain, bias and relative noise; Risk is high for
+//!   revisits and low for progress. STOP carries completion evidence.
+//! * **Normalisation.** `mu, sigma` are measured on seen worlds only
+//!   (`run::seen_statistics`).
+//!
+//! # `original` premises (before issue 11)
+//!
 //! * **Backbone.** A competent policy scores a move by a noisy estimate of
 //!   `q`: `z0 = 3 q_hat + shift * w . a(v) + noise`. `a(v)` is the
 //!   appearance of the target viewpoint (two features, per node, drawn
 //!   per world, unrelated to progress). In *seen* worlds `shift = 0`. In
 //!   *unseen* worlds `shift > 0`: a systematic, feature-correlated
-//!   preference for some appearances. STOP is scored by a noisy estimate of
-//!   completion plus a stop bias, 0 when seen; in an unseen world it is
-//!   drawn from `±stop_bias`, so the backbone stops early or late.
-//! * **Evidence.** The four views (Goal, Progress, Grounding, Risk) are
-//!   noisy estimates of the true consequence, each with its own gain, bias
-//!   and noise. The pre-action hypothesis has `hypothesis_noise`. The grounded
-//!   evidence after the move is measured from the next observation, with
-//!   the smaller `grounded_noise`. Risk is high for revisits. STOP carries
-//!   completion evidence.
-//! * **Reranker features.** `f = (a(v)_0, a(v)_1, q_hat, revisit, 4 distractors)`.
-//!   They carry the appearance that causes the shift, the backbone's own
-//!   progress estimate, a revisit flag, and pure noise.
-//! * **Normalisation.** `mu, sigma` are measured on seen worlds only
-//!   (`run::seen_statistics`).
+//!   preference for some appearances, its direction `w` drawn per world.
+//!   STOP is scored by a noisy estimate of completion plus a stop bias, 0
+//!   when seen; in an unseen world it is drawn from `±stop_bias`.
+//! * **Evidence.** Noisy estimates of the *true* consequence. The pre-action
+//!   hypothesis has `hypothesis_noise`, the grounded evidence the smaller
+//!   `grounded_noise`; the noise is independent per candidate.
+//! * **Reranker features.** `f = (a(v)_0, a(v)_1, q_hat, revisit, 4 distractors)`:
+//!   the backbone's progress estimate *without* its shift is a feature.
 //!
-//! The parameters are not tuned to make CGPI win; `cgpi eval` and the sweep
-//! report where it does not.
+//! What this got wrong (measured in issue 11): the reranker was handed a
+//! clean progress estimate the backbone itself did not use, so any method
+//! that sharpened anything (even Tent) recovered it (+10 to +15 SR, where
+//! published entropy minimisation gains nothing); the hypothesis was as
+//! honest as the grounded evidence; and with independent per-candidate
+//! noise a reference-relative signal could only add noise.
+//!
+//! # `calibrated` premises (issue 11)
+//!
+//! 0. **Grounding errors persist through an episode.** A real backbone that
+//!    misreads an instruction ("the second door" for "the bedroom door")
+//!    does not wander: it goes, efficiently and confidently, to the wrong
+//!    place and stops there. That is why published failures cost SR more
+//!    than SPL (DUET, R2R val seen: SR 79, SPL 73). With probability
+//!    `misread` (plus `unseen_misread` in unseen worlds) an episode's
+//!    believed goal is another node 3.5–10 m from the true one, and the
+//!    backbone's progress and completion estimates are towards it. The
+//!    grounded evidence still measures the true instruction's progress.
+//! 1. **Real backbones are confidently wrong under shift.** A backbone
+//!    trained on the seen scans has learnt cues that are predictive there
+//!    and spurious elsewhere (a texture, a room type, a phrase–object
+//!    co-occurrence). In unseen scans the cue still fires, and nothing in
+//!    the network tells it that the input is out of distribution: softmax
+//!    classifiers keep, or raise, their confidence far from the training
+//!    data (Hein et al., CVPR 2019; Guo et al., ICML 2017 on
+//!    miscalibration). So the backbone's score is
+//!    `z0 = beta * (q + sb * n) + shift * p . a(v)` with the same
+//!    confidence `beta` in seen and unseen worlds: the spurious term moves
+//!    the argmax without flattening the distribution, and a wrong choice
+//!    is as confident as a right one. The cue is *systematic*: its
+//!    direction `p` in appearance space belongs to the domain (one per
+//!    suite, jittered by `domain_jitter` per unseen world), not drawn
+//!    afresh per world. Unseen worlds also add `unseen_noise` to the
+//!    progress estimate (less familiar layouts; 0 as fitted) and a per-world STOP bias
+//!    `±stop_bias` (stops early or late).
+//! 2. **Entropy minimisation then reinforces the error.** Tent's gradient
+//!    raises the probability of the candidate that is already most likely.
+//!    When the backbone is confidently wrong, that candidate is the one the
+//!    spurious cue favours, and the reranker features that predict it are
+//!    the cue's own (`a(v)` along `p`, and the backbone's belief). Since the
+//!    cue points the same way in every unseen world, the updates add up
+//!    across episodes: entropy minimisation learns the cue harder. Nothing
+//!    in the entropy distinguishes "confident and right" from "confident
+//!    and wrong", so on average it gains nothing, and it can lose.
+//! 3. **The reranker sees what the backbone sees.** Features are
+//!    `f = (a(v)_0, a(v)_1, s, revisit, 4 distractors)` with
+//!    `s = z0 / beta = q + sb n + (shift / beta) p . a(v)` the backbone's
+//!    own belief, shift included: no clean progress feature. Correcting
+//!    the shift means learning, from the appearance features, how much of
+//!    the belief is the cue.
+//! 4. **The pre-action hypothesis is a prediction from the same features.**
+//!    `h_j = G * (q + hypothesis_share * (s_j - q)) + bias + c_t + hypothesis_noise * n`:
+//!    it inherits a share of the backbone's belief error, shift included
+//!    (a perception head on the backbone's features, partly trained apart). STOP's completion
+//!    evidence is read from the current observation (true completion plus
+//!    `hypothesis_noise`).
+//! 5. **The grounded evidence is observed.** After the move,
+//!    `e = G * q + bias + c_t + grounded_noise * n`: the actual next
+//!    observation shows what happened, whatever the cue said.
+//! 6. **Evidence has a common-mode level.** Every score the perception side
+//!    produces in a step shares an offset `c_t = c_episode + c_step`
+//!    (per view, each part with standard deviation `nuisance`): how well
+//!    this instruction matches this kind of scene, lighting, clutter. It is
+//!    shared by the hypotheses of all candidates at `u` and by the grounded
+//!    evidence of the move made from `u`, and says nothing about progress.
+//!    Its size is a premise, `nuisance = grounded_noise` (as much
+//!    common-mode as per-reading noise), not a fitted parameter.
+//!
+//! Fitted on tuning worlds (`calibrate.rs`): `backbone_noise`, `misread`
+//! (seen SR/SPL), `confidence` (Tent's SR change), `shift`, `stop_bias`,
+//! `unseen_misread` (unseen SR/SPL), `grounded_noise`
+//! (grounded-evidence CPC) and `hypothesis_noise`, `hypothesis_share`
+//! (absolute-hypothesis CPC); the Tent target is checked, not fitted. Not fitted, and predicted:
+//! the reference-relative signals' CPC/WUR and everything CGPI does.
 
 use cgpi_core::{Candidate, Evidence, K};
 use serde::Serialize;
@@ -72,9 +153,58 @@ impl SimRng {
     }
 }
 
+/// Which premise set a world follows (see the module docs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Premises {
+    /// Issue 11's premises, parameters fitted to the published baselines.
+    #[default]
+    Calibrated,
+    /// The premises before issue 11 (every earlier result).
+    Original,
+}
+
+impl Premises {
+    pub const ALL: [Premises; 2] = [Premises::Calibrated, Premises::Original];
+
+    /// The name on the command line (`--world`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Premises::Calibrated => "calibrated",
+            Premises::Original => "original",
+        }
+    }
+
+    /// The parameters of this premise set.
+    pub fn params(self) -> PerceptionParams {
+        match self {
+            Premises::Calibrated => PerceptionParams::calibrated(),
+            Premises::Original => PerceptionParams::original(),
+        }
+    }
+}
+
+impl core::str::FromStr for Premises {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Premises::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| format!("unknown world {s:?}; known: calibrated, original"))
+    }
+}
+
+impl core::fmt::Display for Premises {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// The knobs of the simulated backbone and perception.
-#[derive(Clone, Copy, Debug, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct PerceptionParams {
+    /// The premise set these parameters belong to.
+    pub premises: Premises,
     /// Weight of the appearance preference in unseen worlds.
     pub shift: f32,
     /// Magnitude of the unseen worlds' STOP bias (drawn as `±stop_bias`).
@@ -85,16 +215,86 @@ pub struct PerceptionParams {
     pub hypothesis_noise: f32,
     /// Noise of the grounded evidence.
     pub grounded_noise: f32,
+    /// `calibrated`: the backbone's confidence `beta` (logit gain; 3 in `original`).
+    pub confidence: f32,
+    /// `calibrated`: extra progress-estimate noise in unseen worlds.
+    pub unseen_noise: f32,
+    /// `calibrated`: spread (radians) of an unseen world's preference
+    /// direction around the domain's.
+    pub domain_jitter: f32,
+    /// `calibrated`: standard deviation of each part (episode, step) of
+    /// the evidence's common-mode level.
+    pub nuisance: f32,
+    /// `calibrated`: share of the backbone's belief error (its noise and
+    /// shift) that the pre-action hypothesis inherits, in `[0, 1]`.
+    pub hypothesis_share: f32,
+    /// `calibrated`: probability that the backbone misreads an episode's
+    /// instruction and heads for another place (premise 0).
+    pub misread: f32,
+    /// `calibrated`: extra misread probability in unseen worlds.
+    pub unseen_misread: f32,
 }
 
 impl Default for PerceptionParams {
+    /// The calibrated premises.
     fn default() -> Self {
+        PerceptionParams::calibrated()
+    }
+}
+
+impl PerceptionParams {
+    /// The premises before issue 11, unchanged (bit for bit the same runs).
+    pub const fn original() -> Self {
         PerceptionParams {
+            premises: Premises::Original,
             shift: 2.0,
             stop_bias: 2.0,
             backbone_noise: 0.3,
             hypothesis_noise: 0.8,
             grounded_noise: 0.3,
+            confidence: 3.0,
+            unseen_noise: 0.0,
+            domain_jitter: 0.0,
+            nuisance: 0.0,
+            hypothesis_share: 0.0,
+            misread: 0.0,
+            unseen_misread: 0.0,
+        }
+    }
+
+    /// The calibrated premises with the parameters `cgpi calibrate --mp3d
+    /// ../shared/data/mp3d --search` chose on tuning worlds, starting from
+    /// [`crate::calibrate::SEARCH_START`] (see `calibrate.rs` for the search
+    /// and the targets).
+    pub const fn calibrated() -> Self {
+        PerceptionParams {
+            premises: Premises::Calibrated,
+            shift: 3.0,
+            stop_bias: 1.0,
+            backbone_noise: 0.45,
+            hypothesis_noise: 0.2,
+            grounded_noise: 0.3,
+            confidence: 6.0,
+            unseen_noise: 0.0,
+            domain_jitter: 0.3,
+            nuisance: 0.3,
+            hypothesis_share: 0.5,
+            misread: 0.25,
+            unseen_misread: 0.05,
+        }
+    }
+
+    /// These parameters with the grounded noise (and the common-mode
+    /// nuisance tied to it by premise 6 of the calibrated set) set to `g`.
+    pub fn with_grounded_noise(self, g: f32) -> Self {
+        let nuisance = match self.premises {
+            Premises::Calibrated => g,
+            Premises::Original => self.nuisance,
+        };
+        PerceptionParams {
+            grounded_noise: g,
+            nuisance,
+            ..self
         }
     }
 }
@@ -122,14 +322,34 @@ pub struct SimWorld {
 }
 
 impl SimWorld {
-    /// Decorates `graph` with appearance drawn from `seed`.
+    /// Decorates `graph` with appearance drawn from `seed`; a calibrated
+    /// unseen world takes the preference of domain 0 (see [`SimWorld::in_domain`]).
     pub fn new(graph: NavGraph, seed: u64, seen: bool, params: &PerceptionParams) -> Self {
+        Self::in_domain(graph, seed, seen, params, 0)
+    }
+
+    /// Decorates `graph` with appearance drawn from `seed`. Under the
+    /// `calibrated` premises the preference direction is the one of the
+    /// domain `domain` (an angle drawn from it), jittered per world by
+    /// `domain_jitter`; under `original` it is drawn per world and `domain`
+    /// is ignored.
+    pub fn in_domain(
+        graph: NavGraph,
+        seed: u64,
+        seen: bool,
+        params: &PerceptionParams,
+        domain: u64,
+    ) -> Self {
         let mut rng = SimRng::new(seed);
         let appearance = (0..graph.len())
             .map(|_| [rng.normal(), rng.normal()])
             .collect();
-        let angle = 2.0 * core::f32::consts::PI * rng.unit();
+        let mut angle = 2.0 * core::f32::consts::PI * rng.unit();
         let sign = if rng.below(2) == 0 { 1.0 } else { -1.0 };
+        if params.premises == Premises::Calibrated {
+            let mut d = SimRng::new(domain ^ 0xD0_3A1D);
+            angle = 2.0 * core::f32::consts::PI * d.unit() + params.domain_jitter * rng.normal();
+        }
         SimWorld {
             graph,
             appearance,
@@ -141,6 +361,57 @@ impl SimWorld {
     }
 }
 
+/// What the perception side carries through an episode (calibrated
+/// premises 0 and 6): the common-mode level of its evidence and the place
+/// the backbone believes the instruction describes. Neutral under `original`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct EpisodeContext {
+    pub level: Evidence,
+    /// The node the backbone heads for when it misread the instruction.
+    pub believed_goal: Option<usize>,
+}
+
+/// Misread goals lie this far (geodesic, metres) from the true goal: beyond
+/// the success radius, within a room or two.
+pub const MISREAD_DISTANCE: [f32; 2] = [3.5, 10.0];
+
+impl EpisodeContext {
+    /// Draws the episode's context from `seed` for an episode towards `goal`
+    /// in `world`.
+    pub fn draw(params: &PerceptionParams, seed: u64, world: &SimWorld, goal: usize) -> Self {
+        let mut level = [0.0; K];
+        let mut believed_goal = None;
+        if params.premises == Premises::Calibrated {
+            let mut rng = SimRng::new(seed ^ 0xE915_0DE5);
+            for x in &mut level {
+                *x = params.nuisance * rng.normal();
+            }
+            let p = params.misread
+                + if world.seen {
+                    0.0
+                } else {
+                    params.unseen_misread
+                };
+            if rng.unit() < p {
+                let g = &world.graph;
+                let near: Vec<usize> = (0..g.len())
+                    .filter(|&v| {
+                        let d = g.geodesic(v, goal);
+                        d >= MISREAD_DISTANCE[0] && d <= MISREAD_DISTANCE[1]
+                    })
+                    .collect();
+                if !near.is_empty() {
+                    believed_goal = Some(near[rng.below(near.len())]);
+                }
+            }
+        }
+        EpisodeContext {
+            level,
+            believed_goal,
+        }
+    }
+}
+
 /// What is hidden behind each candidate (the oracle side).
 #[derive(Clone, Debug)]
 pub struct StepTruth {
@@ -148,6 +419,8 @@ pub struct StepTruth {
     pub targets: Vec<Option<usize>>,
     /// Normalised progress of each move (0 for STOP).
     pub progress: Vec<f32>,
+    /// The step's common-mode evidence level (zero under `original`).
+    pub level: Evidence,
 }
 
 fn view_noise(rng: &mut SimRng, sigma: f32) -> Evidence {
@@ -179,8 +452,139 @@ fn completion(d: f32) -> f32 {
 }
 
 /// Builds the step at node `u` (goal `goal`, `visited` so far): candidates
-/// for the neighbours (the nearest `N - 1` when more) and STOP last.
+/// for the neighbours (the nearest `N - 1` when more) and STOP last. Without
+/// an episode context (its common-mode level is zero).
 pub fn make_step(
+    world: &SimWorld,
+    u: usize,
+    goal: usize,
+    visited: &[usize],
+    params: &PerceptionParams,
+    rng: &mut SimRng,
+) -> (Vec<Candidate<F>>, StepTruth) {
+    make_step_in(
+        world,
+        u,
+        goal,
+        visited,
+        params,
+        &EpisodeContext::default(),
+        rng,
+    )
+}
+
+/// [`make_step`] within an episode (its common-mode evidence level).
+pub fn make_step_in(
+    world: &SimWorld,
+    u: usize,
+    goal: usize,
+    visited: &[usize],
+    params: &PerceptionParams,
+    episode: &EpisodeContext,
+    rng: &mut SimRng,
+) -> (Vec<Candidate<F>>, StepTruth) {
+    match params.premises {
+        Premises::Original => make_step_original(world, u, goal, visited, params, rng),
+        Premises::Calibrated => make_step_calibrated(world, u, goal, visited, params, episode, rng),
+    }
+}
+
+/// The neighbours offered as moves: the nearest `N - 1`.
+fn move_targets(g: &NavGraph, u: usize) -> Vec<usize> {
+    let mut nbrs: Vec<usize> = g.neighbors[u].clone();
+    nbrs.sort_by(|&a, &b| {
+        g.edge_length(u, a)
+            .total_cmp(&g.edge_length(u, b))
+            .then(a.cmp(&b))
+    });
+    nbrs.truncate(N - 1);
+    nbrs
+}
+
+fn make_step_calibrated(
+    world: &SimWorld,
+    u: usize,
+    goal: usize,
+    visited: &[usize],
+    params: &PerceptionParams,
+    episode: &EpisodeContext,
+    rng: &mut SimRng,
+) -> (Vec<Candidate<F>>, StepTruth) {
+    let g = &world.graph;
+    let nbrs = move_targets(g, u);
+    let beta = params.confidence.max(1e-3);
+    let sb = params.backbone_noise + if world.seen { 0.0 } else { params.unseen_noise };
+    let mut level = episode.level;
+    for x in &mut level {
+        *x += params.nuisance * rng.normal();
+    }
+    let du = g.geodesic(u, goal);
+    // Premise 0: the backbone's progress is towards the place it believes in.
+    let bg = episode.believed_goal.unwrap_or(goal);
+    let dbu = g.geodesic(u, bg);
+    let mut cands = Vec::with_capacity(nbrs.len() + 1);
+    let mut truth = StepTruth {
+        targets: Vec::new(),
+        progress: Vec::new(),
+        level,
+    };
+    let with_level = |mut e: Evidence| {
+        for (x, l) in e.iter_mut().zip(level) {
+            *x += l;
+        }
+        e
+    };
+    for &v in &nbrs {
+        let len = g.edge_length(u, v).max(1e-3);
+        let q = ((du - g.geodesic(v, goal)) / len).clamp(-1.0, 1.0);
+        let qb = ((dbu - g.geodesic(v, bg)) / len).clamp(-1.0, 1.0);
+        let a = world.appearance[v];
+        let cue = world.preference[0] * a[0] + world.preference[1] * a[1];
+        // Premise 1: the belief, shift included; z0 at confidence beta.
+        let belief = qb + sb * rng.normal() + world.shift / beta * cue;
+        let z0 = beta * belief;
+        let revisit = visited.contains(&v);
+        // Premise 3: the backbone's own features.
+        let mut f = [0.0f32; F];
+        f[0] = a[0];
+        f[1] = a[1];
+        f[2] = belief;
+        f[3] = if revisit { 1.0 } else { 0.0 };
+        for x in f.iter_mut().skip(4) {
+            *x = rng.normal();
+        }
+        // Premise 4: the hypothesis predicts from the belief (a share of its error).
+        let h = with_level(move_evidence(
+            q + params.hypothesis_share * (belief - q),
+            revisit,
+            view_noise(rng, params.hypothesis_noise),
+        ));
+        cands.push(Candidate::movement(z0, f, h));
+        truth.targets.push(Some(v));
+        truth.progress.push(q);
+    }
+    let c = completion(du);
+    let c_hat = completion(dbu) + sb * rng.normal();
+    let z_stop = beta * (c_hat - 1.0 / 3.0) + world.stop_bias;
+    let mut f = [0.0f32; F];
+    let a = world.appearance[u];
+    f[0] = a[0];
+    f[1] = a[1];
+    f[2] = c_hat;
+    for x in f.iter_mut().skip(4) {
+        *x = rng.normal();
+    }
+    let mut ce = view_noise(rng, params.hypothesis_noise);
+    for (k, x) in ce.iter_mut().enumerate() {
+        *x += VIEW_GAIN[k] * c + VIEW_BIAS[k];
+    }
+    cands.push(Candidate::stop(z_stop, f, with_level(ce)));
+    truth.targets.push(None);
+    truth.progress.push(0.0);
+    (cands, truth)
+}
+
+fn make_step_original(
     world: &SimWorld,
     u: usize,
     goal: usize,
@@ -201,6 +605,7 @@ pub fn make_step(
     let mut truth = StepTruth {
         targets: Vec::new(),
         progress: Vec::new(),
+        level: [0.0; K],
     };
     for &v in &nbrs {
         let len = g.edge_length(u, v).max(1e-3);
@@ -245,7 +650,27 @@ pub fn make_step(
     (cands, truth)
 }
 
-/// The grounded evidence after moving with true progress `q`.
+/// The grounded evidence after moving with true progress `q` (no
+/// common-mode level; see [`grounded_in`]).
 pub fn grounded(q: f32, revisit: bool, params: &PerceptionParams, rng: &mut SimRng) -> Evidence {
     move_evidence(q, revisit, view_noise(rng, params.grounded_noise))
+}
+
+/// The grounded evidence after moving with true progress `q` from a step
+/// whose common-mode evidence level is `level` (premise 6 of the calibrated
+/// set; zero under `original`).
+pub fn grounded_in(
+    q: f32,
+    revisit: bool,
+    level: &Evidence,
+    params: &PerceptionParams,
+    rng: &mut SimRng,
+) -> Evidence {
+    let mut e = grounded(q, revisit, params, rng);
+    if params.premises == Premises::Calibrated {
+        for (x, l) in e.iter_mut().zip(level) {
+            *x += l;
+        }
+    }
+    e
 }

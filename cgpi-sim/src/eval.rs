@@ -17,6 +17,7 @@ use crate::metrics::{episode as episode_metrics, Aggregate, CandidateGamma, Ci95
 use crate::run::{run, seen_statistics, Method, MethodSpec, RunOptions, RunRecord};
 use crate::world::{
     generate_episodes, generate_house, load_connectivity_dir, load_r2r, Episode, HouseParams,
+    NavGraph, SplitMix64,
 };
 
 /// Worlds and an episode stream.
@@ -63,7 +64,7 @@ fn seen_houses(
         let s = seed.wrapping_mul(7919).wrapping_add(0x5EE0 + k);
         let g = generate_house(s, &HouseParams::default());
         let eps = generate_episodes(&g, s ^ 0xE9, 40);
-        worlds.push(SimWorld::new(g, s ^ 0xA9, true, perception));
+        worlds.push(SimWorld::in_domain(g, s ^ 0xA9, true, perception, seed));
         per.push(
             eps.into_iter()
                 .map(|e| (first_index + k as usize, e))
@@ -75,6 +76,17 @@ fn seen_houses(
 
 /// The built-in suite: unseen generated houses for the stream, seen ones for statistics.
 pub fn builtin_suite(seed: u64, episodes: usize, perception: &PerceptionParams) -> Suite {
+    builtin_suite_in(seed, episodes, perception, false)
+}
+
+/// [`builtin_suite`] with the stream's six houses `seen` (seen-like:
+/// no shift, no STOP bias) or unseen (shifted, as in [`builtin_suite`]).
+pub fn builtin_suite_in(
+    seed: u64,
+    episodes: usize,
+    perception: &PerceptionParams,
+    seen: bool,
+) -> Suite {
     let unseen = 6u64;
     let mut worlds = Vec::new();
     let mut per = Vec::new();
@@ -82,17 +94,131 @@ pub fn builtin_suite(seed: u64, episodes: usize, perception: &PerceptionParams) 
         let s = seed.wrapping_mul(104_729).wrapping_add(k);
         let g = generate_house(s, &HouseParams::default());
         let eps = generate_episodes(&g, s ^ 0x17, episodes.div_ceil(unseen as usize) + 1);
-        worlds.push(SimWorld::new(g, s ^ 0xA5, false, perception));
+        worlds.push(SimWorld::in_domain(g, s ^ 0xA5, seen, perception, seed));
         per.push(eps.into_iter().map(|e| (k as usize, e)).collect());
     }
     let stream = interleave(per, episodes);
-    let (seen, seen_stream) = seen_houses(seed, perception, worlds.len());
-    worlds.extend(seen);
+    let (seen_worlds, seen_stream) = seen_houses(seed, perception, worlds.len());
+    worlds.extend(seen_worlds);
     Suite {
-        name: format!("generated houses (seed {seed})"),
+        name: format!(
+            "generated houses (seed {seed}, {})",
+            if seen { "seen-like" } else { "unseen" }
+        ),
         worlds,
         seen_stream,
         stream,
+    }
+}
+
+/// Matterport3D graphs and a Room-to-Room episode file, loaded once
+/// ([`Mp3dData::load`]) and then decorated per seed ([`Mp3dData::suite`]).
+#[derive(Clone, Debug)]
+pub struct Mp3dData {
+    /// The episode file's name, for suite names.
+    pub file: String,
+    /// The graphs of the scans the file uses (those present), by scan id.
+    pub graphs: BTreeMap<String, NavGraph>,
+    /// The file's episodes on those scans, in file order.
+    pub episodes: Vec<Episode>,
+}
+
+impl Mp3dData {
+    /// Loads the connectivity graphs of the scans `episodes_file` uses.
+    pub fn load(connectivity: &Path, episodes_file: &Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(episodes_file)
+            .map_err(|e| format!("{}: {e}", episodes_file.display()))?;
+        let raw: Vec<serde_json::Value> =
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", episodes_file.display()))?;
+        let mut scans: Vec<String> = raw
+            .iter()
+            .filter_map(|v| v.get("scan").and_then(|s| s.as_str()).map(String::from))
+            .collect();
+        scans.sort();
+        scans.dedup();
+        let available: Vec<String> = scans
+            .into_iter()
+            .filter(|s| connectivity.join(format!("{s}_connectivity.json")).exists())
+            .collect();
+        if available.is_empty() {
+            return Err(format!(
+                "no connectivity file in {} for the scans of {}",
+                connectivity.display(),
+                episodes_file.display()
+            ));
+        }
+        let graphs = load_connectivity_dir(connectivity, &available).map_err(|e| e.to_string())?;
+        let episodes = load_r2r(episodes_file, &graphs)
+            .map_err(|e| e.to_string())?
+            .episodes;
+        Ok(Mp3dData {
+            file: episodes_file.display().to_string(),
+            graphs,
+            episodes,
+        })
+    }
+
+    /// The suite of `seed`: every scan decorated as a `seen` or unseen
+    /// world; the stream is at most `limit` episodes, in file order or, with
+    /// `shuffle`, a seeded sample without repetition; seen statistics come
+    /// from generated houses.
+    pub fn suite(
+        &self,
+        seed: u64,
+        limit: usize,
+        perception: &PerceptionParams,
+        seen: bool,
+        shuffle: bool,
+    ) -> Suite {
+        let index: BTreeMap<&str, usize> = self
+            .graphs
+            .keys()
+            .enumerate()
+            .map(|(i, k)| (k.as_str(), i))
+            .collect();
+        let mut worlds: Vec<SimWorld> = self
+            .graphs
+            .values()
+            .enumerate()
+            .map(|(i, g)| {
+                SimWorld::in_domain(
+                    g.clone(),
+                    seed.wrapping_mul(31).wrapping_add(i as u64),
+                    seen,
+                    perception,
+                    seed,
+                )
+            })
+            .collect();
+        let mut order: Vec<usize> = (0..self.episodes.len()).collect();
+        if shuffle {
+            let mut rng = SplitMix64::new(seed ^ 0x5A3B_1E00);
+            for k in 0..order.len().min(limit) {
+                let j = k + rng.below(order.len() - k);
+                order.swap(k, j);
+            }
+        }
+        let stream: Vec<(usize, Episode)> = order
+            .into_iter()
+            .take(limit)
+            .filter_map(|k| {
+                let e = &self.episodes[k];
+                index.get(e.scan.as_str()).map(|&i| (i, e.clone()))
+            })
+            .collect();
+        let (seen_worlds, seen_stream) = seen_houses(seed, perception, worlds.len());
+        worlds.extend(seen_worlds);
+        Suite {
+            name: format!(
+                "Matterport3D {} ({} scans, {})",
+                self.file,
+                index.len(),
+                if seen { "seen-like" } else { "unseen" }
+            ),
+            worlds,
+            seen_stream,
+            stream,
+        }
     }
 }
 
@@ -106,65 +232,7 @@ pub fn mp3d_suite(
     limit: usize,
     perception: &PerceptionParams,
 ) -> Result<Suite, String> {
-    let text = std::fs::read_to_string(episodes_file)
-        .map_err(|e| format!("{}: {e}", episodes_file.display()))?;
-    let raw: Vec<serde_json::Value> =
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", episodes_file.display()))?;
-    let mut scans: Vec<String> = raw
-        .iter()
-        .filter_map(|v| v.get("scan").and_then(|s| s.as_str()).map(String::from))
-        .collect();
-    scans.sort();
-    scans.dedup();
-    let available: Vec<String> = scans
-        .into_iter()
-        .filter(|s| connectivity.join(format!("{s}_connectivity.json")).exists())
-        .collect();
-    if available.is_empty() {
-        return Err(format!(
-            "no connectivity file in {} for the scans of {}",
-            connectivity.display(),
-            episodes_file.display()
-        ));
-    }
-    let graphs = load_connectivity_dir(connectivity, &available).map_err(|e| e.to_string())?;
-    let episodes = load_r2r(episodes_file, &graphs)
-        .map_err(|e| e.to_string())?
-        .episodes;
-    let index: BTreeMap<&str, usize> = graphs
-        .keys()
-        .enumerate()
-        .map(|(i, k)| (k.as_str(), i))
-        .collect();
-    let mut worlds: Vec<SimWorld> = graphs
-        .values()
-        .enumerate()
-        .map(|(i, g)| {
-            SimWorld::new(
-                g.clone(),
-                seed.wrapping_mul(31).wrapping_add(i as u64),
-                false,
-                perception,
-            )
-        })
-        .collect();
-    let stream: Vec<(usize, Episode)> = episodes
-        .into_iter()
-        .filter_map(|e| index.get(e.scan.as_str()).map(|&i| (i, e)))
-        .take(limit)
-        .collect();
-    let (seen, seen_stream) = seen_houses(seed, perception, worlds.len());
-    worlds.extend(seen);
-    Ok(Suite {
-        name: format!(
-            "Matterport3D {} ({} scans)",
-            episodes_file.display(),
-            index.len()
-        ),
-        worlds,
-        seen_stream,
-        stream,
-    })
+    Ok(Mp3dData::load(connectivity, episodes_file)?.suite(seed, limit, perception, false, false))
 }
 
 /// Every method of the evaluation, by name: the baselines, CGPI, and the

@@ -5,7 +5,9 @@
 //! caller-supplied sink).
 //!
 //! * [`world`]: navigation graphs and episodes (built-in and Matterport3D).
-//! * [`agent`]: the simulated backbone and perception of a world.
+//! * [`agent`]: the simulated backbone and perception of a world, under
+//!   two named premise sets (calibrated, original).
+//! * [`calibrate`]: the calibration of the world to the published baselines.
 //! * [`run`]: closed-loop runs of the methods compared, with the
 //!   counterfactual rollouts of `method.md` §7; [`tent`] is the Tent-style
 //!   baseline.
@@ -15,6 +17,7 @@
 //! * [`plot`]: SVG figures.
 
 pub mod agent;
+pub mod calibrate;
 pub mod eval;
 pub mod metrics;
 pub mod plot;

@@ -17,7 +17,9 @@ use cgpi_core::{
 };
 use serde::Serialize;
 
-use crate::agent::{grounded, make_step, PerceptionParams, SimRng, SimWorld, F, N};
+use crate::agent::{
+    grounded_in, make_step_in, EpisodeContext, PerceptionParams, SimRng, SimWorld, F, N,
+};
 use crate::summary::{Oracle, Summary};
 use crate::tent::Tent;
 use crate::world::Episode;
@@ -234,6 +236,12 @@ fn run_inner(
         if let Policy::Cgpi(a) = &mut policy {
             a.begin_episode();
         }
+        let episode = EpisodeContext::draw(
+            &opts.perception,
+            mix(opts.seed, i as u64, u64::MAX),
+            world,
+            ep.goal,
+        );
         let mut u = ep.start;
         let mut trace = EpisodeTrace {
             world: *wi,
@@ -246,8 +254,15 @@ fn run_inner(
         for t in 0..ep.step_cap {
             let mut rng = SimRng::new(mix(opts.seed, i as u64, u64::from(t)));
             let mut scores: Option<Scores<N>> = None;
-            let (cands, truth) =
-                make_step(world, u, ep.goal, &trace.nodes, &opts.perception, &mut rng);
+            let (cands, truth) = make_step_in(
+                world,
+                u,
+                ep.goal,
+                &trace.nodes,
+                &opts.perception,
+                &episode,
+                &mut rng,
+            );
             for c in &cands {
                 evidence_sink(&c.evidence);
             }
@@ -294,7 +309,13 @@ fn run_inner(
                 break;
             };
             let revisit = trace.nodes.contains(&v);
-            let e = grounded(truth.progress[j], revisit, &opts.perception, &mut rng);
+            let e = grounded_in(
+                truth.progress[j],
+                revisit,
+                &truth.level,
+                &opts.perception,
+                &mut rng,
+            );
             evidence_sink(&e);
             let progress_m = g.geodesic(u, ep.goal) - g.geodesic(v, ep.goal);
             if let (Policy::Cgpi(a), Some(before)) = (&mut policy, before) {
@@ -323,6 +344,7 @@ fn run_inner(
                         let alpha = before.config().alpha;
                         let p_t = rollout(
                             world,
+                            &episode,
                             v,
                             ep.goal,
                             &visited,
@@ -331,7 +353,9 @@ fn run_inner(
                             opts,
                             seed,
                         );
-                        let p_plus = rollout(world, v, ep.goal, &visited, &plus, alpha, opts, seed);
+                        let p_plus = rollout(
+                            world, &episode, v, ep.goal, &visited, &plus, alpha, opts, seed,
+                        );
                         record.counterfactual.push(CounterfactualSample {
                             gamma: p_plus - p_t,
                             retained: r.outcome == UpdateOutcome::Retained,
@@ -383,6 +407,7 @@ pub fn candidate_params(
 #[allow(clippy::too_many_arguments)]
 fn rollout(
     world: &SimWorld,
+    episode: &EpisodeContext,
     start: usize,
     goal: usize,
     visited: &[usize],
@@ -396,7 +421,15 @@ fn rollout(
     let mut visited = visited.to_vec();
     for h in 0..opts.horizon {
         let mut rng = SimRng::new(mix(seed, 0x0F, u64::from(h)));
-        let (cands, truth) = make_step(world, u, goal, &visited, &opts.perception, &mut rng);
+        let (cands, truth) = make_step_in(
+            world,
+            u,
+            goal,
+            &visited,
+            &opts.perception,
+            episode,
+            &mut rng,
+        );
         let ev = evaluate::<N, F, 8>(
             params,
             alpha,
