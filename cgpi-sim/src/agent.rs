@@ -397,7 +397,7 @@ impl EpisodeContext {
                 let near: Vec<usize> = (0..g.len())
                     .filter(|&v| {
                         let d = g.geodesic(v, goal);
-                        d >= MISREAD_DISTANCE[0] && d <= MISREAD_DISTANCE[1]
+                        (MISREAD_DISTANCE[0]..=MISREAD_DISTANCE[1]).contains(&d)
                     })
                     .collect();
                 if !near.is_empty() {

@@ -394,6 +394,7 @@ pub struct SearchPoint {
     pub loss: f64,
 }
 
+#[allow(clippy::too_many_arguments)]
 fn best_of(
     stage: &'static str,
     sources: &[Source],
