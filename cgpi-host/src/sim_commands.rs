@@ -168,8 +168,14 @@ pub fn demo(
     drop(log);
 
     let rows = vec![
-        MethodRow::of("frozen".into(), vec![score(&suite, seed, &frozen_rec)]),
-        MethodRow::of("cgpi".into(), vec![score(&suite, seed, &cgpi_rec)]),
+        MethodRow::of(
+            "frozen".into(),
+            vec![score(&suite, seed, &frozen_rec).map_err(|e| e.to_string())?],
+        ),
+        MethodRow::of(
+            "cgpi".into(),
+            vec![score(&suite, seed, &cgpi_rec).map_err(|e| e.to_string())?],
+        ),
     ];
     println!("\n{}", render_tables(&rows));
 
@@ -374,6 +380,7 @@ pub fn sweep(
             for &seed in seeds {
                 let (suite, opts, cfg) =
                     builtin_setup(seed, episodes, perception, Config::default(), 0);
+                suite.check_not_empty().map_err(|e| e.to_string())?;
                 let f = run(
                     &suite.worlds,
                     &suite.stream,
@@ -474,7 +481,12 @@ pub fn tune(episodes: usize, seeds: &[u64], perception: PerceptionParams) -> Res
                         },
                         &opts,
                     );
-                    spl.push(score(&suite, seed, &rec).nav.spl);
+                    spl.push(
+                        score(&suite, seed, &rec)
+                            .map_err(|e| e.to_string())?
+                            .nav
+                            .spl,
+                    );
                     progress.inc(1);
                 }
                 let ci = Ci95::of(&spl);
@@ -561,7 +573,8 @@ pub fn calibrate(o: &CalibrateOptions) -> Result<(), String> {
     let mut search_log = Vec::new();
     if o.search {
         let progress = bar((search_size() * tuning.len()) as u64, "grid points");
-        let (p, log) = search(&tuning, &o.seeds, SEARCH_START, &|| progress.inc(1));
+        let (p, log) = search(&tuning, &o.seeds, SEARCH_START, &|| progress.inc(1))
+            .map_err(|e| e.to_string())?;
         progress.finish_and_clear();
         params = p;
         search_log = log;
@@ -572,7 +585,7 @@ pub fn calibrate(o: &CalibrateOptions) -> Result<(), String> {
             "tuning",
             s.name(),
             o.seeds.clone(),
-            measure(s, &params, &o.seeds, Scope::ALL),
+            measure(s, &params, &o.seeds, Scope::ALL).map_err(|e| e.to_string())?,
         ));
     }
     let report_houses = Source::Houses {
@@ -582,7 +595,7 @@ pub fn calibrate(o: &CalibrateOptions) -> Result<(), String> {
         "report",
         report_houses.name(),
         o.report_seeds.clone(),
-        measure(&report_houses, &params, &o.report_seeds, Scope::ALL),
+        measure(&report_houses, &params, &o.report_seeds, Scope::ALL).map_err(|e| e.to_string())?,
     ));
     if let Some(d) = &val_seen {
         let s = Source::R2r {
@@ -594,7 +607,7 @@ pub fn calibrate(o: &CalibrateOptions) -> Result<(), String> {
             "report",
             s.name(),
             o.report_seeds.clone(),
-            measure(&s, &params, &o.report_seeds, Scope::ALL),
+            measure(&s, &params, &o.report_seeds, Scope::ALL).map_err(|e| e.to_string())?,
         ));
     }
     if o.json {

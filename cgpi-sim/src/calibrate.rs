@@ -28,7 +28,9 @@ use cgpi_core::Config;
 use serde::Serialize;
 
 use crate::agent::{PerceptionParams, Premises};
-use crate::eval::{all_methods, builtin_suite_in, score, suite_config, Mp3dData, Suite};
+use crate::eval::{
+    all_methods, builtin_suite_in, score, suite_config, EmptySuite, Mp3dData, Suite,
+};
 use crate::metrics::Ci95;
 use crate::run::{run, Method, MethodSpec, RunOptions};
 
@@ -277,8 +279,14 @@ fn method(cfg: Config, name: &str) -> MethodSpec {
         .unwrap_or_else(|| panic!("no method {name}"))
 }
 
-/// Measures `scope` under `p` on `source` over `seeds`.
-pub fn measure(source: &Source, p: &PerceptionParams, seeds: &[u64], scope: Scope) -> Measured {
+/// Measures `scope` under `p` on `source` over `seeds`; [`EmptySuite`] when
+/// a suite has no episode.
+pub fn measure(
+    source: &Source,
+    p: &PerceptionParams,
+    seeds: &[u64],
+    scope: Scope,
+) -> Result<Measured, EmptySuite> {
     let mut per: std::collections::BTreeMap<&'static str, Vec<f64>> = Default::default();
     let mut put = |k: &'static str, x: f64| per.entry(k).or_default().push(x);
     for &seed in seeds {
@@ -292,6 +300,7 @@ pub fn measure(source: &Source, p: &PerceptionParams, seeds: &[u64], scope: Scop
                 continue;
             }
             let suite = source.suite(seed, p, seen);
+            suite.check_not_empty()?;
             let nav = |spec: &MethodSpec| {
                 let rec = run(&suite.worlds, &suite.stream, spec, &opts);
                 score(&suite, seed, &rec)
@@ -299,7 +308,7 @@ pub fn measure(source: &Source, p: &PerceptionParams, seeds: &[u64], scope: Scop
             let frozen = nav(&MethodSpec {
                 name: "frozen".into(),
                 method: Method::Frozen,
-            });
+            })?;
             let (sr_k, spl_k, dsr_k, csr_k, cspl_k) = if seen {
                 (
                     "frozen_seen_sr",
@@ -323,29 +332,29 @@ pub fn measure(source: &Source, p: &PerceptionParams, seeds: &[u64], scope: Scop
                 let tent = nav(&MethodSpec {
                     name: "tent".into(),
                     method: Method::Tent,
-                });
+                })?;
                 put(dsr_k, 100.0 * (tent.nav.sr - frozen.nav.sr));
             }
             let cfg = suite_config(&suite, Config::default(), &opts);
             let mut signal = |name: &str, cpc: &'static str, wur: Option<&'static str>| {
-                let r = nav(&method(cfg, name));
+                let r = nav(&method(cfg, name))?;
                 put(cpc, r.cpc.unwrap_or(f64::NAN));
                 if let Some(w) = wur {
                     put(w, 100.0 * r.wur.unwrap_or(f64::NAN));
                 }
-                r
+                Ok::<_, EmptySuite>(r)
             };
             if !seen && scope.absolute {
                 signal(
                     "signal-absolute-hypothesis",
                     "cpc_absolute_hypothesis",
                     Some("wur_absolute_hypothesis"),
-                );
+                )?;
                 signal(
                     "signal-grounded-evidence",
                     "cpc_grounded_evidence",
                     Some("wur_grounded_evidence"),
-                );
+                )?;
             }
             if scope.predictions {
                 if !seen {
@@ -353,9 +362,9 @@ pub fn measure(source: &Source, p: &PerceptionParams, seeds: &[u64], scope: Scop
                         "signal-relative-hypothesis",
                         "cpc_relative_hypothesis",
                         Some("wur_relative_hypothesis"),
-                    );
+                    )?;
                 }
-                let c = nav(&method(cfg, "cgpi"));
+                let c = nav(&method(cfg, "cgpi"))?;
                 put(csr_k, 100.0 * c.nav.sr);
                 put(cspl_k, 100.0 * c.nav.spl);
                 if !seen {
@@ -369,7 +378,7 @@ pub fn measure(source: &Source, p: &PerceptionParams, seeds: &[u64], scope: Scop
     for (k, v) in per {
         m.push(k, v);
     }
-    m
+    Ok(m)
 }
 
 /// Squared distance of `m` to the targets `keys`, in tolerance units
@@ -404,13 +413,13 @@ fn best_of(
     keys: &[&str],
     log: &mut Vec<SearchPoint>,
     progress: &dyn Fn(),
-) -> PerceptionParams {
+) -> Result<PerceptionParams, EmptySuite> {
     let mut best: Option<(f64, PerceptionParams)> = None;
     for p in candidates {
-        let l: f64 = sources
-            .iter()
-            .map(|s| loss(&measure(s, &p, seeds, scope), keys))
-            .sum();
+        let mut l = 0.0;
+        for s in sources {
+            l += loss(&measure(s, &p, seeds, scope)?, keys);
+        }
         progress();
         log.push(SearchPoint {
             stage,
@@ -421,8 +430,9 @@ fn best_of(
             best = Some((l, p));
         }
     }
-    best.map(|b| b.1)
-        .unwrap_or_else(|| panic!("empty search stage {stage}"))
+    // Every grid is a non-empty constant, so `best` is set; the start is
+    // what an empty stage would leave.
+    Ok(best.map_or(SEARCH_START, |b| b.1))
 }
 
 /// The grids of the search, in order: stage A `backbone_noise` x
@@ -455,7 +465,7 @@ pub fn search(
     seeds: &[u64],
     start: PerceptionParams,
     progress: &dyn Fn(),
-) -> (PerceptionParams, Vec<SearchPoint>) {
+) -> Result<(PerceptionParams, Vec<SearchPoint>), EmptySuite> {
     let mut log = Vec::new();
     let frozen_only = Scope {
         frozen: true,
@@ -483,7 +493,7 @@ pub fn search(
         &["frozen_seen_sr", "frozen_seen_spl"],
         &mut log,
         progress,
-    );
+    )?;
     p = best_of(
         "T: confidence -> Tent's SR change (seen, unseen)",
         sources,
@@ -501,7 +511,7 @@ pub fn search(
         &["tent_seen_dsr", "tent_unseen_dsr"],
         &mut log,
         progress,
-    );
+    )?;
     let mut grid = Vec::new();
     for &shift in &GRID_SHIFT {
         for &stop_bias in &GRID_STOP_BIAS {
@@ -525,7 +535,7 @@ pub fn search(
         &["frozen_unseen_sr", "frozen_unseen_spl"],
         &mut log,
         progress,
-    );
+    )?;
     let absolute = Scope {
         frozen: false,
         tent: false,
@@ -544,7 +554,7 @@ pub fn search(
         &["cpc_grounded_evidence"],
         &mut log,
         progress,
-    );
+    )?;
     let mut grid = Vec::new();
     for &hypothesis_noise in &GRID_HYPOTHESIS_NOISE {
         for &hypothesis_share in &GRID_HYPOTHESIS_SHARE {
@@ -564,6 +574,6 @@ pub fn search(
         &["cpc_absolute_hypothesis"],
         &mut log,
         progress,
-    );
-    (p, log)
+    )?;
+    Ok((p, log))
 }

@@ -34,7 +34,7 @@ fn opts(seed: u64, p: PerceptionParams) -> RunOptions {
 
 /// (SR %, SPL %, NE m) of `spec` on `suite`.
 fn nav(suite: &Suite, o: &RunOptions, spec: &MethodSpec) -> (f64, f64, f64) {
-    let r = score(suite, o.seed, &run(&suite.worlds, &suite.stream, spec, o));
+    let r = score(suite, o.seed, &run(&suite.worlds, &suite.stream, spec, o)).unwrap();
     (100.0 * r.nav.sr, 100.0 * r.nav.spl, r.nav.ne)
 }
 
