@@ -15,7 +15,9 @@ use cgpi_core::{
 };
 use serde::Serialize;
 
-use crate::agent::{grounded, make_step, PerceptionParams, SimRng, SimWorld, F, N};
+use crate::agent::{
+    grounded_in, make_step_in, EpisodeContext, PerceptionParams, SimRng, SimWorld, F, N,
+};
 use crate::summary::{Oracle, Summary};
 use crate::tent::Tent;
 use crate::world::Episode;
@@ -233,6 +235,12 @@ fn run_inner(
         if let Policy::Cgpi(a) = &mut policy {
             a.begin_episode();
         }
+        let episode = EpisodeContext::draw(
+            &opts.perception,
+            mix(opts.seed, i as u64, u64::MAX),
+            world,
+            ep.goal,
+        );
         let mut u = ep.start;
         let mut trace = EpisodeTrace {
             world: *wi,
@@ -245,8 +253,15 @@ fn run_inner(
         for t in 0..ep.step_cap {
             let mut rng = SimRng::new(mix(opts.seed, i as u64, u64::from(t)));
             let mut scores: Option<Scores<N>> = None;
-            let (cands, truth) =
-                make_step(world, u, ep.goal, &trace.nodes, &opts.perception, &mut rng);
+            let (cands, truth) = make_step_in(
+                world,
+                u,
+                ep.goal,
+                &trace.nodes,
+                &opts.perception,
+                &episode,
+                &mut rng,
+            );
             for c in &cands {
                 evidence_sink(&c.evidence);
             }
@@ -293,7 +308,13 @@ fn run_inner(
                 break;
             };
             let revisit = trace.nodes.contains(&v);
-            let e = grounded(truth.progress[j], revisit, &opts.perception, &mut rng);
+            let e = grounded_in(
+                truth.progress[j],
+                revisit,
+                &truth.level,
+                &opts.perception,
+                &mut rng,
+            );
             evidence_sink(&e);
             let progress_m = g.geodesic(u, ep.goal) - g.geodesic(v, ep.goal);
             if let (Policy::Cgpi(a), Some(before)) = (&mut policy, before) {
@@ -322,6 +343,7 @@ fn run_inner(
                         let alpha = a.config().alpha;
                         let p_t = rollout(
                             world,
+                            &episode,
                             v,
                             ep.goal,
                             &visited,
@@ -330,8 +352,17 @@ fn run_inner(
                             opts,
                             seed,
                         );
-                        let p_plus =
-                            rollout(world, v, ep.goal, &visited, &plus.params, alpha, opts, seed);
+                        let p_plus = rollout(
+                            world,
+                            &episode,
+                            v,
+                            ep.goal,
+                            &visited,
+                            &plus.params,
+                            alpha,
+                            opts,
+                            seed,
+                        );
                         record.counterfactual.push(CounterfactualSample {
                             gamma: p_plus - p_t,
                             retained: r.outcome == UpdateOutcome::Retained,
@@ -355,6 +386,7 @@ fn run_inner(
 #[allow(clippy::too_many_arguments)]
 fn rollout(
     world: &SimWorld,
+    episode: &EpisodeContext,
     start: usize,
     goal: usize,
     visited: &[usize],
@@ -368,7 +400,15 @@ fn rollout(
     let mut visited = visited.to_vec();
     for h in 0..opts.horizon {
         let mut rng = SimRng::new(mix(seed, 0x0F, u64::from(h)));
-        let (cands, truth) = make_step(world, u, goal, &visited, &opts.perception, &mut rng);
+        let (cands, truth) = make_step_in(
+            world,
+            u,
+            goal,
+            &visited,
+            &opts.perception,
+            episode,
+            &mut rng,
+        );
         let policy = params
             .policy::<N>(alpha, &cands)
             .unwrap_or_else(|e| panic!("simulator produced an invalid step: {e}"));
