@@ -87,7 +87,7 @@ fn golden() -> Vec<(&'static str, Vec<u8>)> {
                 Some(1),
                 ResponseBody::Info(Info {
                     protocol: 2,
-                    numerics_version: 1,
+                    numerics_version: 2,
                     firmware: [0, 1, 0],
                     dims: [8, 8, 8, 4, 32],
                     max_request_frame: 438,
