@@ -50,7 +50,7 @@ step "cargo fuzz smoke run (${CGPI_FUZZ_SECONDS:-20} s per target, on a copy of 
 command -v cargo-fuzz >/dev/null 2>&1 || cargo +nightly install cargo-fuzz --locked
 for t in wire_service state_import steplog_read json_import; do
   work=$(mktemp -d)
-  (cd fuzz && cargo +nightly fuzz run "$t" "$work" "corpus/$t" -- \
+  (cd fuzz && cargo +nightly fuzz run -O "$t" "$work" "corpus/$t" -- \
       -max_total_time="${CGPI_FUZZ_SECONDS:-20}" -max_len=8192 -print_final_stats=1 2>&1 | tail -n 12)
   rm -rf "$work"
 done
