@@ -413,6 +413,11 @@ pub fn hex(bytes: &[u8]) -> String {
 }
 
 pub fn unhex(s: &str) -> Result<Vec<u8>, String> {
+    // Found by the `json_import` fuzz target: slicing by bytes panics inside
+    // a multi-byte character.
+    if !s.is_ascii() {
+        return Err("not hex digits (non-ASCII character)".into());
+    }
     if !s.len().is_multiple_of(2) {
         return Err("odd number of hex digits".into());
     }
