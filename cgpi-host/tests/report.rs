@@ -31,9 +31,9 @@ fn demo_log(dir: &Path, episodes: &str) -> PathBuf {
     dir.join("cgpi.steplog")
 }
 
-#[test]
-fn a_report_links_well_formed_figures_of_every_diagnostic() {
-    let base = tmp("figures");
+/// `cgpi report` of a 12-episode demo log: (scratch directory, report directory).
+fn report_of_a_demo(name: &str) -> (PathBuf, PathBuf) {
+    let base = tmp(name);
     let log = demo_log(&base.join("demo"), "12");
     let out = base.join("report");
     let o = cgpi(&[
@@ -43,6 +43,12 @@ fn a_report_links_well_formed_figures_of_every_diagnostic() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    (base, out)
+}
+
+#[test]
+fn a_report_links_well_formed_figures_of_every_diagnostic() {
+    let (base, out) = report_of_a_demo("figures");
     let page = std::fs::read_to_string(out.join("index.html")).unwrap();
     for (file, title) in [
         ("credit.svg", "Credit per step"),
@@ -86,16 +92,7 @@ fn a_report_links_well_formed_figures_of_every_diagnostic() {
 
 #[test]
 fn the_report_renders_in_headless_chromium() {
-    let base = tmp("chromium");
-    let log = demo_log(&base.join("demo"), "12");
-    let out = base.join("report");
-    let o = cgpi(&[
-        "report",
-        log.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (base, out) = report_of_a_demo("chromium");
     let png = base.join("page.png");
     let shot = Command::new("chromium")
         .args([

@@ -83,14 +83,7 @@ impl LineChart {
 
     /// The chart as an SVG document of `width` x `height` pixels.
     pub fn to_svg(&self, width: u32, height: u32) -> String {
-        let frame = Frame {
-            title: &self.title,
-            x_label: &self.x_label,
-            y_label: &self.y_label,
-            x_range: self.x_range,
-            y_range: self.y_range,
-        };
-        frame.draw(width, height, &self.series, |chart, series, colour| {
+        frame!(self).draw(width, height, &self.series, |chart, series, colour| {
             let points = series.finite();
             let single = (points.len() == 1).then(|| points[0]);
             let drawn = chart.draw_series(LineSeries::new(points, colour.stroke_width(2)))?;
@@ -157,14 +150,7 @@ impl ScatterPlot {
 
     /// The plot as an SVG document of `width` x `height` pixels.
     pub fn to_svg(&self, width: u32, height: u32) -> String {
-        let frame = Frame {
-            title: &self.title,
-            x_label: &self.x_label,
-            y_label: &self.y_label,
-            x_range: self.x_range,
-            y_range: self.y_range,
-        };
-        frame.draw(width, height, &self.groups, |chart, group, colour| {
+        frame!(self).draw(width, height, &self.groups, |chart, group, colour| {
             let points = group.finite();
             let drawn = chart.draw_series(
                 points
@@ -183,6 +169,20 @@ impl ScatterPlot {
 
 type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 type DrawResult = Result<(), DrawingAreaErrorKind<std::io::Error>>;
+
+/// The [`Frame`] of a chart with `title`, `x_label`, `y_label`, `x_range`, `y_range`.
+macro_rules! frame {
+    ($chart:expr) => {
+        Frame {
+            title: &$chart.title,
+            x_label: &$chart.x_label,
+            y_label: &$chart.y_label,
+            x_range: $chart.x_range,
+            y_range: $chart.y_range,
+        }
+    };
+}
+use frame;
 
 /// Titles, labels and fixed ranges of a chart.
 struct Frame<'t> {
