@@ -5,10 +5,11 @@
 //! generator) and scheduled reboots of the device behind it. Must not
 //! touch: the protocol; it only damages bytes and pulls the plug.
 //!
-//! Delimiters (0x00) are neither created, dropped nor damaged yet: a lost
-//! delimiter merges a frame with the next, and the device then answers the
-//! merged prefix with a `seq` no CRC checked (issue 9 item 1, fixed on the
-//! `wire` branch). Set `delimiters: true` once that fix is in.
+//! Delimiters (0x00) are created, dropped and damaged only when
+//! `delimiters` is set: a lost delimiter merges a frame with the next, which
+//! the device answered with a `seq` no CRC checked until issue 9 item 1 was
+//! fixed (protocol version 2: no answer to an unverified frame names a
+//! `seq`). The reset test sets it.
 
 use std::io;
 use std::time::Duration;

@@ -175,7 +175,10 @@ fn faulty_session<T: Transport + Resettable>(
     crash_at: usize,
     log_path: &std::path::Path,
 ) -> Run {
-    let line = Faulty::new(device, seed, p_byte, events);
+    let mut line = Faulty::new(device, seed, p_byte, events);
+    // Delimiters are damaged too: no answer to an unverified (merged) frame
+    // names a `seq` (PROTOCOL_VERSION 2, PROTOCOL.md), so the host re-sends.
+    line.delimiters = true;
     let mut link = Link::<_, 8, 8>::connect(line, options).expect("handshake");
     link.configure(lively_config()).unwrap();
     let file = std::io::BufWriter::new(std::fs::File::create(log_path).unwrap());
