@@ -3,6 +3,9 @@
 //!
 //! Owns: QEMU processes (always killed when their handle drops, and waited
 //! for with a timeout). Must not touch: the method or the protocol.
+//!
+//! Every function here returns an error rather than panicking; the
+//! panicking conveniences for tests live in the `cgpi-tests` crate.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -17,16 +20,8 @@ pub fn root() -> PathBuf {
 
 /// The release ELF of a firmware binary (`cgpi-fw` or `cgpi-fw-bench`) for
 /// the QEMU board, as `.ci/fw-build.sh fw --release` leaves it, or in the
-/// directory named by `CGPI_FW_DIR`. Panics with the command to run when it
-/// is missing (use [`find_firmware`] for an error instead).
-pub fn firmware(bin: &str) -> PathBuf {
-    match find_firmware(bin) {
-        Ok(p) => p,
-        Err(e) => panic!("{e}"),
-    }
-}
-
-/// [`firmware`] without panicking.
+/// directory named by `CGPI_FW_DIR`; an error naming the command to run
+/// when it is missing.
 pub fn find_firmware(bin: &str) -> Result<PathBuf, String> {
     if let Ok(p) = std::env::var("CGPI_FW_DIR") {
         let p = PathBuf::from(p).join(bin);
@@ -59,13 +54,6 @@ pub fn find_firmware(bin: &str) -> Result<PathBuf, String> {
             .max_by_key(|p| p.metadata().and_then(|m| m.modified()).ok())
             .map(|p| (*p).clone())
             .unwrap_or_else(|| many[0].clone())),
-    }
-}
-
-/// Panics with a clear message when `qemu-system-arm` is missing (tests).
-pub fn require_qemu() {
-    if let Err(e) = qemu_available() {
-        panic!("{e}");
     }
 }
 
@@ -121,14 +109,6 @@ pub struct Qemu {
 }
 
 impl Qemu {
-    /// Boots `elf` with UART0 on a fresh pty; panics on failure (tests).
-    pub fn boot_on_pty(elf: &Path) -> Qemu {
-        match Self::try_boot_on_pty(elf) {
-            Ok(q) => q,
-            Err(e) => panic!("{e}"),
-        }
-    }
-
     /// Boots `elf` with UART0 on a fresh pty (what `cgpi replay --qemu` calls).
     pub fn try_boot_on_pty(elf: &Path) -> Result<Qemu, String> {
         qemu_available()?;
@@ -193,15 +173,15 @@ impl Drop for Qemu {
 
 /// Runs `elf` to completion under `-icount shift=0` (deterministic), with a
 /// timeout; returns the exit code and everything printed on stderr.
-pub fn run_to_exit(elf: &Path, timeout: Duration) -> (i32, String) {
-    require_qemu();
+pub fn try_run_to_exit(elf: &Path, timeout: Duration) -> Result<(i32, String), String> {
+    qemu_available()?;
     let mut child = qemu_command(elf)
         .args(["-serial", "null", "-icount", "shift=0"])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("spawn qemu-system-arm");
+        .map_err(|e| format!("cannot start qemu-system-arm: {e}"))?;
     let start = Instant::now();
     loop {
         if let Ok(Some(_)) = child.try_wait() {
@@ -210,12 +190,17 @@ pub fn run_to_exit(elf: &Path, timeout: Duration) -> (i32, String) {
         if start.elapsed() > timeout {
             let _ = child.kill();
             let _ = child.wait();
-            panic!("{} did not finish within {timeout:?}", elf.display());
+            return Err(format!(
+                "{} did not finish within {timeout:?}",
+                elf.display()
+            ));
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-    let out = child.wait_with_output().expect("qemu output");
+    let out = child
+        .wait_with_output()
+        .map_err(|e| format!("cannot read QEMU's output: {e}"))?;
     let mut text = String::from_utf8_lossy(&out.stderr).into_owned();
     text.push_str(&String::from_utf8_lossy(&out.stdout));
-    (out.status.code().unwrap_or(-1), text)
+    Ok((out.status.code().unwrap_or(-1), text))
 }

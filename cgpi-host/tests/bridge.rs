@@ -772,7 +772,10 @@ fn require_subcommand() {
 #[test]
 fn the_binary_bridges_to_the_firmware_under_qemu() {
     require_subcommand();
-    let qemu = cgpi_host::qemu::Qemu::boot_on_pty(&cgpi_host::qemu::firmware("cgpi-fw"));
+    let qemu = cgpi_host::qemu::Qemu::try_boot_on_pty(
+        &cgpi_host::qemu::find_firmware("cgpi-fw").unwrap_or_else(|e| panic!("{e}")),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
     let log_path = tmp("qemu.log");
     let config_path = tmp("lively.toml");
     write_config_file(&config_path);

@@ -287,7 +287,10 @@ fn what_if_replays_use_the_file_and_bad_files_name_the_field() {
 #[test]
 fn logs_cross_between_the_firmware_and_the_host() {
     // Recorded on the firmware (QEMU, over the pty): replays identically in process.
-    let qemu = cgpi_host::qemu::Qemu::boot_on_pty(&cgpi_host::qemu::firmware("cgpi-fw"));
+    let qemu = cgpi_host::qemu::Qemu::try_boot_on_pty(
+        &cgpi_host::qemu::find_firmware("cgpi-fw").unwrap_or_else(|e| panic!("{e}")),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
     let options = LinkOptions {
         timeout: Duration::from_millis(1500),
         retries: 6,

@@ -56,7 +56,7 @@ fn encode<T: serde::Serialize>(msg: &T) -> Vec<u8> {
 
 #[test]
 fn firmware_over_a_pty_matches_the_core_and_survives_bad_input() {
-    let qemu = cgpi_tests::Qemu::boot_on_pty(&cgpi_tests::firmware("cgpi-fw"));
+    let qemu = cgpi_tests::boot_on_pty(&cgpi_tests::firmware("cgpi-fw"));
     // Every request has a timeout, so a silent device fails the test rather than hanging it.
     let mut link = connect(&qemu);
     let info = *link.info().unwrap();
