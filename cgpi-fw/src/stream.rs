@@ -1,6 +1,7 @@
 //! A deterministic synthetic step stream (integer PRNG, `f32` arithmetic
-//! only), used by the on-device benchmark and, through `#[path]`, by the host
-//! tests that reproduce the device's results bit for bit.
+//! only), used by the on-device benchmark and, through `#[path]`, by the
+//! `cgpi-test-stream` crate (the host tests) and by `cgpi-core`'s
+//! canonical-NaN test, which reproduce the device's results bit for bit.
 //!
 //! Owns: the stream's generator. Must not touch: the adapter. The stream
 //! is built to exercise every branch of `observe`: moves and STOPs, weak and

@@ -8,8 +8,7 @@
 //! example client (`--virtual`). Every recorded log is replayed here and
 //! must reproduce the bridge's answers and final digest.
 
-#[path = "../../cgpi-fw/src/stream.rs"]
-mod stream;
+use cgpi_test_stream as stream;
 
 use std::cell::RefCell;
 use std::io::{BufRead, BufReader, Cursor, Write};

@@ -2,8 +2,7 @@
 //! on the firmware under QEMU), traces, export/import, damaged logs, what-if
 //! configurations.
 
-#[path = "../../cgpi-fw/src/stream.rs"]
-mod stream;
+use cgpi_test_stream as stream;
 
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};

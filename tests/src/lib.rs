@@ -7,8 +7,7 @@
 
 pub mod board;
 pub mod faults;
-#[path = "../../cgpi-fw/src/stream.rs"]
-pub mod stream;
+pub use cgpi_test_stream as stream;
 
 pub use cgpi_host::qemu::*;
 
