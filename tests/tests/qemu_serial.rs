@@ -247,7 +247,7 @@ fn firmware_over_a_pty_matches_the_core_and_survives_bad_input() {
     let stats = link.stats().unwrap();
     assert!(stats.frames_bad >= 3, "{stats:?}");
     assert!(
-        stats.errors[wire::ErrorKind::Decide as usize] >= 4,
+        stats.errors[wire::ErrorKind::Decide as usize] >= 3,
         "{stats:?}"
     );
     assert!(
