@@ -192,7 +192,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         let (kind, grounded) = validate_outcome(candidates, outcome)?;
         // All checks passed: from here on nothing can fail.
         let mut terms = [0.0f32; M];
-        let (report, proposed) = self.assess(
+        let (report, proposed, mut action_log_pit) = self.assess(
             candidates,
             usize::from(outcome.action),
             kind,
@@ -207,8 +207,13 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         if report.inserted {
             if let Some(step) = self.pending.as_deref() {
                 let entry = MemoryEntry::new(step, outcome.action, report.clipped_credit);
-                let term =
-                    entry.clipped_credit * entry.log_prob(&self.retained.params, self.config.alpha);
+                // `log pit_{phi_t}(a_i | s_i)` of the new entry was evaluated in `assess`
+                // (same forward passes and log-softmax as `MemoryEntry::log_prob`,
+                // so the same bits); the fallback cannot be reached.
+                if action_log_pit.is_none() {
+                    action_log_pit = Some(entry.log_prob(&self.retained.params, self.config.alpha));
+                }
+                let term = entry.clipped_credit * action_log_pit.unwrap_or(f32::NAN);
                 let _evicted = self.memory.push(entry, term);
             }
         }
@@ -224,7 +229,11 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
     /// Everything `observe` computes, without writing: the report (memory
     /// length still before insertion) and the proposed candidate, if any
     /// (retained only when the report says so), whose per-entry terms of `J`
-    /// are left in `terms` (storage order).
+    /// are left in `terms` (storage order); and `log pit(a | s)` of this step
+    /// under the parameters `phi_{t+1}` that hold after the verdict (the
+    /// retained candidate's, else the current ones), `None` only if it was
+    /// not evaluated.
+    #[allow(clippy::type_complexity)]
     fn assess(
         &self,
         candidates: &[Candidate<F>],
@@ -232,9 +241,10 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         kind: CandidateKind,
         grounded: Option<&crate::step::Evidence>,
         terms: &mut [f32; M],
-    ) -> (UpdateReport, Option<RetainedState<F, H>>) {
+    ) -> (UpdateReport, Option<RetainedState<F, H>>, Option<f32>) {
         let cfg = &self.config;
         let current = self.evaluate_at(&self.retained.params, candidates);
+        let current_log_pit = current.log_pit().get(action).copied();
 
         // §2: credit.
         let (credit_kind, credit, enabled) = match (kind, grounded) {
@@ -270,7 +280,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         // §3: proposal gate.
         if let Err(reason) = proposal::gate(enabled, credit, current.drift, cfg) {
             report.outcome = UpdateOutcome::Skipped(reason);
-            return (report, None);
+            return (report, None, current_log_pit);
         }
 
         // §3: one optimiser step on the proposal loss.
@@ -292,10 +302,12 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
 
         // §4: verification, against the memory as it was before this step.
         let finite = params.is_finite() && optimizer.is_finite();
+        let mut candidate_log_pit = None;
         let candidate_drift = if finite {
-            let drift = self.evaluate_at(&params, candidates).drift;
-            report.candidate_drift = Some(drift);
-            drift
+            let ev = self.evaluate_at(&params, candidates);
+            candidate_log_pit = ev.log_pit().get(action).copied();
+            report.candidate_drift = Some(ev.drift);
+            ev.drift
         } else {
             f32::NAN
         };
@@ -316,11 +328,11 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         match retention::decide(cfg, &measured) {
             Ok(()) => {
                 report.outcome = UpdateOutcome::Retained;
-                (report, Some(candidate))
+                (report, Some(candidate), candidate_log_pit)
             }
             Err(reason) => {
                 report.outcome = UpdateOutcome::RolledBack(reason);
-                (report, Some(candidate))
+                (report, Some(candidate), current_log_pit)
             }
         }
     }
