@@ -138,6 +138,13 @@ impl<const B: usize> FrameAccumulator<B> {
         }
     }
 
+    /// The whole buffer, as scratch between frames: the frame last returned
+    /// by [`Self::push`] is invalidated, the next one is unaffected (it is
+    /// written from the start again).
+    pub(crate) fn scratch(&mut self) -> &mut [u8] {
+        &mut self.buf
+    }
+
     /// Encoded bytes held for an incomplete frame.
     pub fn pending(&self) -> usize {
         self.raw

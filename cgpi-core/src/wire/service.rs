@@ -32,6 +32,31 @@ pub const fn response_frame_len<const N: usize>() -> usize {
     max_frame_len::<Response<N>>()
 }
 
+/// Largest frame of a response that is never cached: an error, or the
+/// answer to `Hello` (`Info` or an error). It does not depend on `N`.
+pub const UNCACHED_FRAME_LEN: usize = frame::frame_len(
+    <Option<u32> as MaxSize>::POSTCARD_MAX_SIZE
+        // The `ResponseBody` tag (a varint u32).
+        + u32::POSTCARD_MAX_SIZE
+        + if Info::POSTCARD_MAX_SIZE > WireError::POSTCARD_MAX_SIZE {
+            Info::POSTCARD_MAX_SIZE
+        } else {
+            WireError::POSTCARD_MAX_SIZE
+        },
+);
+
+/// What [`Handler::handle`] decided to send; encoded afterwards, once the
+/// request frame (borrowed from the receive buffer) is no longer needed, so
+/// that the receive buffer can hold the response's postcard bytes.
+enum Reply<const N: usize> {
+    /// The cached response to a repeated `seq`.
+    Repeat,
+    /// A response that is not cached (errors of unreadable frames, `Hello`).
+    Uncached(Option<u32>, ResponseBody<N>),
+    /// A response cached for its `seq`.
+    Cached(u32, ResponseBody<N>),
+}
+
 /// Largest state blob of an adapter.
 pub const fn state_blob_len<const N: usize, const F: usize, const H: usize, const M: usize>(
 ) -> usize {
@@ -78,9 +103,10 @@ struct Handler<
     cached_seq: Option<u32>,
     cache: [u8; TX],
     cache_len: usize,
-    /// Response to a frame that could not be read (not cached).
-    out: [u8; TX],
-    scratch: [u8; TX],
+    /// Uncached responses: errors and the answer to `Hello` (never a
+    /// `Scores` or `StateChunk`, so smaller than `TX`). The postcard bytes
+    /// of every response are written to the receive buffer first.
+    out: [u8; UNCACHED_FRAME_LEN],
     staging: Vec<u8, S>,
     staging_total: u32,
     /// A `Hello` was answered since boot (see [`HandlerError::NoSession`]).
@@ -123,6 +149,10 @@ impl<
             "TX is smaller than the largest response frame"
         );
         assert!(
+            RX >= <Response<N> as MaxSize>::POSTCARD_MAX_SIZE,
+            "RX is smaller than the largest response payload (its encoding scratch)"
+        );
+        assert!(
             S >= state_blob_len::<N, F, H, M>(),
             "S is smaller than the largest state blob"
         );
@@ -141,8 +171,7 @@ impl<
                 cached_seq: None,
                 cache: [0; TX],
                 cache_len: 0,
-                out: [0; TX],
-                scratch: [0; TX],
+                out: [0; UNCACHED_FRAME_LEN],
                 staging: Vec::new(),
                 staging_total: 0,
                 session: false,
@@ -171,7 +200,9 @@ impl<
     /// byte completed a request frame.
     pub fn receive(&mut self, byte: u8) -> Option<&[u8]> {
         let frame = self.rx.push(byte)?;
-        Some(self.handler.handle(frame))
+        let reply = self.handler.handle(frame);
+        // The request is decoded: its buffer is scratch for the response.
+        Some(self.handler.send(reply, self.rx.scratch()))
     }
 
     /// Feeds `bytes` and hands every response frame to `send`.
@@ -221,36 +252,42 @@ impl<
         }
     }
 
-    /// Encodes a response into `out` (uncached) and returns it.
-    fn reply_uncached(&mut self, seq: Option<u32>, body: ResponseBody<N>) -> &[u8] {
+    /// A response that is not cached.
+    fn reply_uncached(&mut self, seq: Option<u32>, body: ResponseBody<N>) -> Reply<N> {
+        Reply::Uncached(seq, body)
+    }
+
+    /// A response to cache for `seq`.
+    fn reply_cached(&mut self, seq: u32, body: ResponseBody<N>) -> Reply<N> {
+        Reply::Cached(seq, body)
+    }
+
+    /// Encodes a reply (postcard bytes in `scratch`) into `out` or the
+    /// cache, and returns the frame.
+    fn send(&mut self, reply: Reply<N>, scratch: &mut [u8]) -> &[u8] {
+        let (seq, body, cache) = match reply {
+            Reply::Repeat => return self.cache.get(..self.cache_len).unwrap_or(&[]),
+            Reply::Uncached(seq, body) => (seq, body, false),
+            Reply::Cached(seq, body) => (Some(seq), body, true),
+        };
         if let ResponseBody::Error(e) = &body {
             self.count_error(e);
         }
         let msg = Response { seq, body };
-        match frame::encode(&msg, &mut self.scratch, &mut self.out) {
-            Ok(f) => f,
-            // Cannot happen: TX >= the largest response frame (checked at compile time).
-            Err(_) => &[],
+        if cache {
+            self.cache_len = frame::encode(&msg, scratch, &mut self.cache)
+                .map(|f| f.len())
+                .unwrap_or(0);
+            self.cached_seq = seq;
+            self.cache.get(..self.cache_len).unwrap_or(&[])
+        } else {
+            // Cannot fail: `RX` holds any response payload and `out` any
+            // uncached frame (both checked at compile time / by construction).
+            frame::encode(&msg, scratch, &mut self.out).unwrap_or(&[])
         }
     }
 
-    /// Encodes a response into the cache for `seq` and returns it.
-    fn reply_cached(&mut self, seq: u32, body: ResponseBody<N>) -> &[u8] {
-        if let ResponseBody::Error(e) = &body {
-            self.count_error(e);
-        }
-        let msg = Response {
-            seq: Some(seq),
-            body,
-        };
-        self.cache_len = frame::encode(&msg, &mut self.scratch, &mut self.cache)
-            .map(|f| f.len())
-            .unwrap_or(0);
-        self.cached_seq = Some(seq);
-        self.cache.get(..self.cache_len).unwrap_or(&[])
-    }
-
-    fn handle(&mut self, frame: Frame<'_>) -> &[u8] {
+    fn handle(&mut self, frame: Frame<'_>) -> Reply<N> {
         match frame {
             Frame::Bad { error, .. } => {
                 self.stats.frames_bad = self.stats.frames_bad.wrapping_add(1);
@@ -293,7 +330,7 @@ impl<
                 }
                 if self.cached_seq == Some(seq) {
                     self.stats.duplicates = self.stats.duplicates.wrapping_add(1);
-                    return self.cache.get(..self.cache_len).unwrap_or(&[]);
+                    return Reply::Repeat;
                 }
                 let response = match frame::decode::<Request<N, F>>(body) {
                     Ok(req) => self.dispatch(req.body),
