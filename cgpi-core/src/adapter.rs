@@ -199,8 +199,9 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             grounded.as_ref(),
             &mut terms,
         );
-        if let (UpdateOutcome::Retained, Some(candidate)) = (report.outcome, proposed) {
-            self.retained = candidate;
+        // By reference: the candidate is ~1 KB, a copy of it is a copy on the stack.
+        if let (UpdateOutcome::Retained, Some(candidate)) = (report.outcome, proposed.as_ref()) {
+            self.retained = *candidate;
             // The candidate's terms over the memory were just computed for Delta.
             self.memory.set_terms(&terms);
         }
@@ -299,12 +300,13 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             &grad,
         );
         let candidate = RetainedState { params, optimizer };
+        let params = &candidate.params;
 
         // §4: verification, against the memory as it was before this step.
-        let finite = params.is_finite() && optimizer.is_finite();
+        let finite = params.is_finite() && candidate.optimizer.is_finite();
         let mut candidate_log_pit = None;
         let candidate_drift = if finite {
-            let ev = self.evaluate_at(&params, candidates);
+            let ev = self.evaluate_at(params, candidates);
             candidate_log_pit = ev.log_pit().get(action).copied();
             report.candidate_drift = Some(ev.drift);
             ev.drift
@@ -315,7 +317,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         // candidate, against the memory as it was before this step.
         // J(phi_t) comes from the cached per-entry terms (same sum, same bits).
         if finite {
-            let gain = self.memory.objective_terms(&params, cfg.alpha, terms)
+            let gain = self.memory.objective_terms(params, cfg.alpha, terms)
                 - self.memory.retained_objective();
             report.delta = Some(gain);
         }

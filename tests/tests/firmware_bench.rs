@@ -17,12 +17,12 @@ mod budget {
     /// Firmware profile, full step (proposal + verification over |V| = M). Target 150 000.
     pub const FIRMWARE_FULL_STEP: u64 = 150_000;
     /// Firmware profile, mean step over the 400-step stream. Target 40 000.
-    pub const FIRMWARE_MEAN_STEP: u64 = 42_300; // measured 42 280
+    pub const FIRMWARE_MEAN_STEP: u64 = 40_000; // measured 39 209
     /// Reference dims, full step. Target 1 000 000.
     pub const REFERENCE_FULL_STEP: u64 = 1_750_000; // measured 1 748 552
     /// Firmware RAM: static (.data + .bss of cgpi-fw) + stack high-water
     /// (boot and serving: steps, GetState, PutState). Target 32 768.
-    pub const FIRMWARE_RAM: u64 = 36_100; // measured 23 600 + 12 476
+    pub const FIRMWARE_RAM: u64 = 33_700; // measured 23 252 + 10 348
 }
 
 /// Same constants as `cgpi-fw/src/bin/bench.rs`.

@@ -10,8 +10,9 @@
 #![no_std]
 #![no_main]
 
-use cgpi_core::wire::{DeviceService, Request, RequestBody};
+use cgpi_core::wire::{Request, RequestBody};
 use cgpi_core::{Adapter, Candidate};
+use cgpi_fw::profile::{self as fwp, FirmwareService};
 use cgpi_fw::stream::{lively_config, Stream};
 use cgpi_fw::{board, stack, FIRMWARE_VERSION};
 use cortex_m_rt::{entry, exception, ExceptionFrame};
@@ -73,31 +74,47 @@ fn profile<const N: usize, const F: usize, const H: usize, const M: usize>(
     ));
 }
 
+/// The host's side of the link: the step being offered and the request
+/// frame being encoded. It is the host's memory, not the device's, so it
+/// lives in `.bss` of this benchmark binary (not in the firmware's), out
+/// of the stack the serving path is measured on.
+struct Client {
+    buf: [Candidate<{ fwp::F }>; fwp::N],
+    scratch: [u8; fwp::RX],
+    frame: [u8; fwp::RX],
+    raw: [u8; fwp::TX],
+}
+
+fn client() -> &'static mut Client {
+    let Some(c) = cortex_m::singleton!(: Client = Client {
+        buf: [Candidate::movement(0.0, [0.0; fwp::F], [0.0; 4]); fwp::N],
+        scratch: [0; fwp::RX],
+        frame: [0; fwp::RX],
+        raw: [0; fwp::TX],
+    }) else {
+        board::fatal(19)
+    };
+    c
+}
+
 /// The serving path: the same stream as frames through the device service.
-fn serve<
-    const N: usize,
-    const F: usize,
-    const H: usize,
-    const M: usize,
-    const RX: usize,
-    const TX: usize,
-    const S: usize,
->(
-    service: &mut DeviceService<N, F, H, M, RX, TX, S>,
-) -> u64 {
+fn serve(service: &mut FirmwareService, client: &mut Client) -> u64 {
     let mut stream = Stream::new(STREAM_SEED);
-    let mut buf = [Candidate::movement(0.0, [0.0; F], [0.0; 4]); N];
-    let mut scratch = [0u8; RX];
-    let mut frame = [0u8; RX];
+    let Client {
+        buf,
+        scratch,
+        frame,
+        ..
+    } = client;
     let mut seq = 0u32;
     let mut ticks = 0u64;
-    let mut send = |service: &mut DeviceService<N, F, H, M, RX, TX, S>,
-                    body: RequestBody<N, F>,
+    let mut send = |service: &mut FirmwareService,
+                    body: RequestBody<{ fwp::N }, { fwp::F }>,
                     seq: &mut u32|
      -> bool {
         *seq += 1;
         let Ok(bytes) =
-            cgpi_core::wire::frame::encode(&Request { seq: *seq, body }, &mut scratch, &mut frame)
+            cgpi_core::wire::frame::encode(&Request { seq: *seq, body }, scratch, frame)
         else {
             return false;
         };
@@ -122,7 +139,7 @@ fn serve<
         if i % 12 == 0 {
             let _ = send(service, RequestBody::BeginEpisode, &mut seq);
         }
-        let n = stream.step(&mut buf);
+        let n = stream.step(buf);
         let step = buf.get(..n).unwrap_or(&[]);
         let Ok(cands) = heapless::Vec::from_slice(step) else {
             board::fatal(12)
@@ -145,11 +162,12 @@ fn serve<
 #[inline(never)]
 fn phase_serve() {
     let service = cgpi_fw::boot_service(lively_config());
+    let client = client();
     let boot = stack::high_water();
     stack::paint();
-    let ticks = serve(service);
+    let ticks = serve(service, client);
     let digest = service.adapter().digest();
-    let moved = state_round_trip(service);
+    let moved = state_round_trip(service, client);
     if service.adapter().digest() != digest {
         board::fatal(15);
     }
@@ -168,25 +186,29 @@ fn phase_serve() {
 
 /// Downloads the state in `GetState` chunks and uploads it again with
 /// `PutState` (the import path is the deepest on the stack).
-fn state_round_trip(service: &mut cgpi_fw::profile::FirmwareService) -> usize {
+fn state_round_trip(service: &mut FirmwareService, client: &mut Client) -> usize {
     use cgpi_core::wire::{frame, Response, ResponseBody, STATE_CHUNK};
-    use cgpi_fw::profile::{F, N, RX, STATE};
+    use cgpi_fw::profile::STATE;
     let Some(blob) = cortex_m::singleton!(: [u8; STATE] = [0; STATE]) else {
         board::fatal(16)
     };
-    let mut scratch = [0u8; RX];
-    let mut out = [0u8; RX];
+    let Client {
+        scratch,
+        frame: out,
+        raw,
+        ..
+    } = client;
     let mut seq = 1_000_000u32;
-    let mut call = |service: &mut cgpi_fw::profile::FirmwareService,
+    use fwp::{F, N};
+    let mut call = |service: &mut FirmwareService,
                     body: RequestBody<N, F>,
                     sink: &mut dyn FnMut(ResponseBody<N>)| {
         seq += 1;
-        let Ok(bytes) = frame::encode(&Request { seq, body }, &mut scratch, &mut out) else {
+        let Ok(bytes) = frame::encode(&Request { seq, body }, scratch, out) else {
             board::fatal(17)
         };
         for &b in bytes {
             if let Some(resp) = service.receive(b) {
-                let mut raw = [0u8; cgpi_fw::profile::TX];
                 let n = resp.len().saturating_sub(1).min(raw.len());
                 raw[..n].copy_from_slice(&resp[..n]);
                 let Ok(body) = frame::decode_frame(&mut raw[..n]) else {
