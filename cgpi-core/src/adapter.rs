@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::{Config, ConfigError, Protocol};
 use crate::credit::{self, CreditKind};
 use crate::memory::{MemoryEntry, VerificationMemory};
-use crate::optim::{optimizer_step, OptimizerState};
+use crate::optim::{optimizer_step_in_place, OptimizerState};
 use crate::policy::{evaluate, PolicyEval};
 use crate::proposal;
 use crate::report::{canonical, Counters, UpdateOutcome, UpdateReport};
@@ -293,13 +293,14 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             action,
             clipped,
         );
-        let (params, optimizer) = optimizer_step(
+        // In place on a copy of `(phi_t, omega_t)`: one ~1 KB candidate on the stack.
+        let mut candidate = self.retained;
+        optimizer_step_in_place(
             &cfg.optimizer,
-            &self.retained.params,
-            &self.retained.optimizer,
+            &mut candidate.params,
+            &mut candidate.optimizer,
             &grad,
         );
-        let candidate = RetainedState { params, optimizer };
         let params = &candidate.params;
 
         // §4: verification, against the memory as it was before this step.

@@ -54,6 +54,18 @@ pub fn optimizer_step<const F: usize, const H: usize>(
 ) -> (Params<F, H>, OptimizerState<F, H>) {
     let mut next = *params;
     let mut omega = *state;
+    optimizer_step_in_place(optimizer, &mut next, &mut omega, grad);
+    (next, omega)
+}
+
+/// [`optimizer_step`] on `(phi, omega)` in place (the same operations in the
+/// same order, so the same bits), without a second copy on the stack.
+pub fn optimizer_step_in_place<const F: usize, const H: usize>(
+    optimizer: &Optimizer,
+    next: &mut Params<F, H>,
+    omega: &mut OptimizerState<F, H>,
+    grad: &Params<F, H>,
+) {
     match *optimizer {
         Optimizer::Sgd { lr } => {
             next.add_scaled(-lr, grad);
@@ -64,7 +76,7 @@ pub fn optimizer_step<const F: usize, const H: usize>(
             beta2,
             eps,
         } => {
-            omega.step = state.step.saturating_add(1);
+            omega.step = omega.step.saturating_add(1);
             let t = omega.step as f32;
             let c1 = 1.0 - libm::powf(beta1, t);
             let c2 = 1.0 - libm::powf(beta2, t);
@@ -85,5 +97,4 @@ pub fn optimizer_step<const F: usize, const H: usize>(
             }
         }
     }
-    (next, omega)
 }
