@@ -22,7 +22,7 @@ mod budget {
     pub const REFERENCE_FULL_STEP: u64 = 1_750_000; // measured 1 748 552
     /// Firmware RAM: static (.data + .bss of cgpi-fw) + stack high-water
     /// (boot and serving: steps, GetState, PutState). Target 32 768.
-    pub const FIRMWARE_RAM: u64 = 33_200; // measured 23 252 + 9 868
+    pub const FIRMWARE_RAM: u64 = 33_100; // measured 23 252 + 9 812
 }
 
 /// Same constants as `cgpi-fw/src/bin/bench.rs`.

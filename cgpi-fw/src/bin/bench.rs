@@ -97,6 +97,19 @@ fn client() -> &'static mut Client {
     c
 }
 
+type MakeRequest<'a> = &'a mut dyn FnMut() -> Option<RequestBody<{ fwp::N }, { fwp::F }>>;
+
+/// Builds and encodes a request into `frame`; returns its length. Not
+/// inlined: the request is the host's, its temporaries leave the stack
+/// before the device sees the first byte.
+#[inline(never)]
+fn encode_request(seq: u32, make: MakeRequest<'_>, scratch: &mut [u8], frame: &mut [u8]) -> usize {
+    let Some(body) = make() else { board::fatal(12) };
+    cgpi_core::wire::frame::encode(&Request { seq, body }, scratch, frame)
+        .map(|b| b.len())
+        .unwrap_or(0)
+}
+
 /// The serving path: the same stream as frames through the device service.
 fn serve(service: &mut FirmwareService, client: &mut Client) -> u64 {
     let mut stream = Stream::new(STREAM_SEED);
@@ -108,19 +121,15 @@ fn serve(service: &mut FirmwareService, client: &mut Client) -> u64 {
     } = client;
     let mut seq = 0u32;
     let mut ticks = 0u64;
-    let mut send = |service: &mut FirmwareService,
-                    body: RequestBody<{ fwp::N }, { fwp::F }>,
-                    seq: &mut u32|
-     -> bool {
+    let mut send = |service: &mut FirmwareService, make: MakeRequest<'_>, seq: &mut u32| -> bool {
         *seq += 1;
-        let Ok(bytes) =
-            cgpi_core::wire::frame::encode(&Request { seq: *seq, body }, scratch, frame)
-        else {
+        let len = encode_request(*seq, make, scratch, frame);
+        if len == 0 {
             return false;
-        };
+        }
         let t0 = board::ticks();
         let mut answered = false;
-        for &b in bytes {
+        for &b in frame.iter().take(len) {
             answered |= service.receive(b).is_some();
         }
         ticks += board::ticks() - t0;
@@ -129,22 +138,30 @@ fn serve(service: &mut FirmwareService, client: &mut Client) -> u64 {
     // A session first: a device answers everything but Hello with NoSession until then.
     let _ = send(
         service,
-        RequestBody::Hello {
-            protocol: cgpi_core::wire::PROTOCOL_VERSION,
+        &mut || {
+            Some(RequestBody::Hello {
+                protocol: cgpi_core::wire::PROTOCOL_VERSION,
+            })
         },
         &mut seq,
     );
-    let _ = send(service, RequestBody::Configure(lively_config()), &mut seq);
+    let _ = send(
+        service,
+        &mut || Some(RequestBody::Configure(lively_config())),
+        &mut seq,
+    );
     for i in 0..STREAM_STEPS {
         if i % 12 == 0 {
-            let _ = send(service, RequestBody::BeginEpisode, &mut seq);
+            let _ = send(service, &mut || Some(RequestBody::BeginEpisode), &mut seq);
         }
         let n = stream.step(buf);
         let step = buf.get(..n).unwrap_or(&[]);
-        let Ok(cands) = heapless::Vec::from_slice(step) else {
-            board::fatal(12)
+        let mut decide = || {
+            heapless::Vec::from_slice(step)
+                .ok()
+                .map(RequestBody::Decide)
         };
-        if !send(service, RequestBody::Decide(cands), &mut seq) {
+        if !send(service, &mut decide, &mut seq) {
             board::fatal(13);
         }
         // The service's adapter decided already; score again without side effects for the outcome.
@@ -152,7 +169,11 @@ fn serve(service: &mut FirmwareService, client: &mut Client) -> u64 {
             board::fatal(14)
         };
         let outcome = stream.outcome(step, &scores.probs);
-        let _ = send(service, RequestBody::Observe(outcome), &mut seq);
+        let _ = send(
+            service,
+            &mut || Some(RequestBody::Observe(outcome)),
+            &mut seq,
+        );
     }
     ticks
 }
