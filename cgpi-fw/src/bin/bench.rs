@@ -10,8 +10,9 @@
 #![no_std]
 #![no_main]
 
-use cgpi_core::wire::{DeviceService, Request, RequestBody};
+use cgpi_core::wire::{Request, RequestBody};
 use cgpi_core::{Adapter, Candidate};
+use cgpi_fw::profile::{self as fwp, FirmwareService};
 use cgpi_fw::stream::{lively_config, Stream};
 use cgpi_fw::{board, stack, FIRMWARE_VERSION};
 use cortex_m_rt::{entry, exception, ExceptionFrame};
@@ -73,37 +74,62 @@ fn profile<const N: usize, const F: usize, const H: usize, const M: usize>(
     ));
 }
 
+/// The host's side of the link: the step being offered and the request
+/// frame being encoded. It is the host's memory, not the device's, so it
+/// lives in `.bss` of this benchmark binary (not in the firmware's), out
+/// of the stack the serving path is measured on.
+struct Client {
+    buf: [Candidate<{ fwp::F }>; fwp::N],
+    scratch: [u8; fwp::RX],
+    frame: [u8; fwp::RX],
+    raw: [u8; fwp::TX],
+}
+
+fn client() -> &'static mut Client {
+    let Some(c) = cortex_m::singleton!(: Client = Client {
+        buf: [Candidate::movement(0.0, [0.0; fwp::F], [0.0; 4]); fwp::N],
+        scratch: [0; fwp::RX],
+        frame: [0; fwp::RX],
+        raw: [0; fwp::TX],
+    }) else {
+        board::fatal(19)
+    };
+    c
+}
+
+type MakeRequest<'a> = &'a mut dyn FnMut() -> Option<RequestBody<{ fwp::N }, { fwp::F }>>;
+
+/// Builds and encodes a request into `frame`; returns its length. Not
+/// inlined: the request is the host's, its temporaries leave the stack
+/// before the device sees the first byte.
+#[inline(never)]
+fn encode_request(seq: u32, make: MakeRequest<'_>, scratch: &mut [u8], frame: &mut [u8]) -> usize {
+    let Some(body) = make() else { board::fatal(12) };
+    cgpi_core::wire::frame::encode(&Request { seq, body }, scratch, frame)
+        .map(|b| b.len())
+        .unwrap_or(0)
+}
+
 /// The serving path: the same stream as frames through the device service.
-fn serve<
-    const N: usize,
-    const F: usize,
-    const H: usize,
-    const M: usize,
-    const RX: usize,
-    const TX: usize,
-    const S: usize,
->(
-    service: &mut DeviceService<N, F, H, M, RX, TX, S>,
-) -> u64 {
+fn serve(service: &mut FirmwareService, client: &mut Client) -> u64 {
     let mut stream = Stream::new(STREAM_SEED);
-    let mut buf = [Candidate::movement(0.0, [0.0; F], [0.0; 4]); N];
-    let mut scratch = [0u8; RX];
-    let mut frame = [0u8; RX];
+    let Client {
+        buf,
+        scratch,
+        frame,
+        ..
+    } = client;
     let mut seq = 0u32;
     let mut ticks = 0u64;
-    let mut send = |service: &mut DeviceService<N, F, H, M, RX, TX, S>,
-                    body: RequestBody<N, F>,
-                    seq: &mut u32|
-     -> bool {
+    let mut send = |service: &mut FirmwareService, make: MakeRequest<'_>, seq: &mut u32| -> bool {
         *seq += 1;
-        let Ok(bytes) =
-            cgpi_core::wire::frame::encode(&Request { seq: *seq, body }, &mut scratch, &mut frame)
-        else {
+        let len = encode_request(*seq, make, scratch, frame);
+        if len == 0 {
             return false;
-        };
+        }
         let t0 = board::ticks();
         let mut answered = false;
-        for &b in bytes {
+        for &b in frame.iter().take(len) {
             answered |= service.receive(b).is_some();
         }
         ticks += board::ticks() - t0;
@@ -112,22 +138,30 @@ fn serve<
     // A session first: a device answers everything but Hello with NoSession until then.
     let _ = send(
         service,
-        RequestBody::Hello {
-            protocol: cgpi_core::wire::PROTOCOL_VERSION,
+        &mut || {
+            Some(RequestBody::Hello {
+                protocol: cgpi_core::wire::PROTOCOL_VERSION,
+            })
         },
         &mut seq,
     );
-    let _ = send(service, RequestBody::Configure(lively_config()), &mut seq);
+    let _ = send(
+        service,
+        &mut || Some(RequestBody::Configure(lively_config())),
+        &mut seq,
+    );
     for i in 0..STREAM_STEPS {
         if i % 12 == 0 {
-            let _ = send(service, RequestBody::BeginEpisode, &mut seq);
+            let _ = send(service, &mut || Some(RequestBody::BeginEpisode), &mut seq);
         }
-        let n = stream.step(&mut buf);
+        let n = stream.step(buf);
         let step = buf.get(..n).unwrap_or(&[]);
-        let Ok(cands) = heapless::Vec::from_slice(step) else {
-            board::fatal(12)
+        let mut decide = || {
+            heapless::Vec::from_slice(step)
+                .ok()
+                .map(RequestBody::Decide)
         };
-        if !send(service, RequestBody::Decide(cands), &mut seq) {
+        if !send(service, &mut decide, &mut seq) {
             board::fatal(13);
         }
         // The service's adapter decided already; score again without side effects for the outcome.
@@ -135,7 +169,11 @@ fn serve<
             board::fatal(14)
         };
         let outcome = stream.outcome(step, &scores.probs);
-        let _ = send(service, RequestBody::Observe(outcome), &mut seq);
+        let _ = send(
+            service,
+            &mut || Some(RequestBody::Observe(outcome)),
+            &mut seq,
+        );
     }
     ticks
 }
@@ -145,11 +183,12 @@ fn serve<
 #[inline(never)]
 fn phase_serve() {
     let service = cgpi_fw::boot_service(lively_config());
+    let client = client();
     let boot = stack::high_water();
     stack::paint();
-    let ticks = serve(service);
+    let ticks = serve(service, client);
     let digest = service.adapter().digest();
-    let moved = state_round_trip(service);
+    let moved = state_round_trip(service, client);
     if service.adapter().digest() != digest {
         board::fatal(15);
     }
@@ -168,25 +207,29 @@ fn phase_serve() {
 
 /// Downloads the state in `GetState` chunks and uploads it again with
 /// `PutState` (the import path is the deepest on the stack).
-fn state_round_trip(service: &mut cgpi_fw::profile::FirmwareService) -> usize {
+fn state_round_trip(service: &mut FirmwareService, client: &mut Client) -> usize {
     use cgpi_core::wire::{frame, Response, ResponseBody, STATE_CHUNK};
-    use cgpi_fw::profile::{F, N, RX, STATE};
+    use cgpi_fw::profile::STATE;
     let Some(blob) = cortex_m::singleton!(: [u8; STATE] = [0; STATE]) else {
         board::fatal(16)
     };
-    let mut scratch = [0u8; RX];
-    let mut out = [0u8; RX];
+    let Client {
+        scratch,
+        frame: out,
+        raw,
+        ..
+    } = client;
     let mut seq = 1_000_000u32;
-    let mut call = |service: &mut cgpi_fw::profile::FirmwareService,
+    use fwp::{F, N};
+    let mut call = |service: &mut FirmwareService,
                     body: RequestBody<N, F>,
                     sink: &mut dyn FnMut(ResponseBody<N>)| {
         seq += 1;
-        let Ok(bytes) = frame::encode(&Request { seq, body }, &mut scratch, &mut out) else {
+        let Ok(bytes) = frame::encode(&Request { seq, body }, scratch, out) else {
             board::fatal(17)
         };
         for &b in bytes {
             if let Some(resp) = service.receive(b) {
-                let mut raw = [0u8; cgpi_fw::profile::TX];
                 let n = resp.len().saturating_sub(1).min(raw.len());
                 raw[..n].copy_from_slice(&resp[..n]);
                 let Ok(body) = frame::decode_frame(&mut raw[..n]) else {
