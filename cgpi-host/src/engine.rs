@@ -511,6 +511,25 @@ impl<E, W: Write> Recorder<E, W> {
         Ok(report)
     }
 
+    /// Makes the engine's present state the checkpoint, with no decision
+    /// pending and no episode begun: for when the state was replaced outside
+    /// the recorded steps (a state upload, a reconfiguration, a reset, an
+    /// observe of a decision the uploaded state held). Only for a recorder
+    /// without a log: a log replays from the state its header holds.
+    pub fn rebase<const N: usize, const F: usize>(&mut self) -> Result<(), EngineError>
+    where
+        E: Engine<N, F>,
+    {
+        if self.log.is_some() {
+            return Err(EngineError::Other(
+                "a recorder writing a log cannot take a state from outside its steps".into(),
+            ));
+        }
+        self.pending = None;
+        self.begin_next = false;
+        self.take_checkpoint::<N, F>()
+    }
+
     /// Reads the engine's state into a new checkpoint (and the log).
     pub fn take_checkpoint<const N: usize, const F: usize>(&mut self) -> Result<(), EngineError>
     where

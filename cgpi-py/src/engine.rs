@@ -15,6 +15,7 @@ use std::time::Duration;
 
 use cgpi_core::profile::{FirmwareAdapter, ReferenceAdapter};
 use cgpi_core::{Config, Counters as CoreCounters, UpdateReport as CoreReport};
+use cgpi_host::engine::{Recorder, DEFAULT_CHECKPOINT_EVERY};
 use cgpi_host::link::{Link, LinkError, LinkOptions, SerialTransport};
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
@@ -22,7 +23,7 @@ use pyo3::types::PyBytes;
 use crate::convert::{self, StepInput};
 use crate::errors::{Failure, IntoPy};
 use crate::results::{Counters, Scores, UpdateReport};
-use crate::session::{Backend, Session, SharedLog};
+use crate::session::{Backend, DeviceLink, Session, SharedLog};
 
 /// A session of either profile.
 pub enum Inner<A, B> {
@@ -91,7 +92,7 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 type AdapterInner = Inner<FirmwareAdapter, ReferenceAdapter>;
-type LinkInner = Inner<Link<SerialTransport, 8, 8>, Link<SerialTransport, 16, 16>>;
+type LinkInner = Inner<DeviceLink<8, 8>, DeviceLink<16, 16>>;
 
 /// Shared implementation of the methods `Adapter` and `Device` both have.
 pub trait Engine {
@@ -328,6 +329,12 @@ impl Adapter {
 /// serial port, with ``Adapter``'s methods plus ``info()``, ``stats()`` and
 /// ``reset()``. Requests time out after ``timeout`` seconds and are retried
 /// ``retries`` times with the same sequence number (never applied twice).
+/// The device's state is checkpointed every ``checkpoint_every`` steps (0:
+/// only at connect and after ``load_state``/``configure``/``reset``); after
+/// a device reboot the checkpoint is restored and the steps since re-sent
+/// (the host's ``Recorder``, as ``cgpi bridge``), the call answers as it
+/// would have without the reboot, a ``RuntimeWarning`` says so and
+/// ``recoveries`` counts it.
 /// Link failures raise ``DeviceError`` (``DeviceTimeout`` for timeouts);
 /// input the device refuses raises ``InputError`` as ``Adapter`` does.
 #[pyclass(frozen, module = "cgpi")]
@@ -338,18 +345,33 @@ pub struct Device {
 }
 
 impl Engine for Device {
-    type A = Link<SerialTransport, 8, 8>;
-    type B = Link<SerialTransport, 16, 16>;
+    type A = DeviceLink<8, 8>;
+    type B = DeviceLink<16, 16>;
+    /// Also raises a `RuntimeWarning` when the device rebooted during the
+    /// call and was brought back (the recorder prints one line on stderr too).
     fn with<R: Send>(
         &self,
         py: Python<'_>,
         f: impl FnOnce(&mut LinkInner) -> Result<R, Failure> + Send,
     ) -> PyResult<R> {
-        py.detach(|| match lock(&self.inner).as_deref_mut() {
-            Some(i) => f(i),
-            None => Err(Failure::Device("the device was closed".into())),
-        })
-        .py_err(py)
+        let (r, recovered) = py.detach(|| match lock(&self.inner).as_deref_mut() {
+            Some(i) => {
+                let before = recoveries(i);
+                let r = f(i);
+                (r, recoveries(i) - before)
+            }
+            None => (Err(Failure::Device("the device was closed".into())), 0),
+        });
+        if recovered > 0 {
+            let msg = format!(
+                "the device on {} rebooted; its state was restored from the last checkpoint and the steps since re-sent ({recovered} recovery(ies) in this call)",
+                self.port
+            );
+            let msg = std::ffi::CString::new(msg).unwrap_or_default();
+            let category = py.get_type::<pyo3::exceptions::PyRuntimeWarning>();
+            PyErr::warn(py, &category, &msg, 1)?;
+        }
+        r.py_err(py)
     }
     fn fixed_dims(&self) -> [u16; 5] {
         self.dims
@@ -367,13 +389,32 @@ impl Device {
     }
 }
 
-fn connect(port: &str, baud: u32, options: LinkOptions) -> Result<LinkInner, Failure> {
+/// Recoveries after a device reboot so far.
+fn recoveries(i: &LinkInner) -> u64 {
+    match i {
+        Inner::Firmware(s) => s.backend.recoveries,
+        Inner::Reference(s) => s.backend.recoveries,
+    }
+}
+
+fn connect(
+    port: &str,
+    baud: u32,
+    options: LinkOptions,
+    checkpoint_every: u32,
+) -> Result<LinkInner, Failure> {
     let open = || SerialTransport::open(port, baud);
     match Link::<_, 8, 8>::connect(open()?, options) {
-        Ok(l) => Ok(Inner::Firmware(Session::new(l))),
+        Ok(l) => {
+            let mut r = Recorder::new::<8, 8>(l, None, "cgpi-py")?;
+            r.set_checkpoint_every(checkpoint_every);
+            Ok(Inner::Firmware(Session::new(r)))
+        }
         Err(LinkError::DimensionMismatch { device, .. }) if device == ReferenceAdapter::DIMS => {
             let l = Link::<_, 16, 16>::connect(open()?, options)?;
-            Ok(Inner::Reference(Session::new(l)))
+            let mut r = Recorder::new::<16, 16>(l, None, "cgpi-py")?;
+            r.set_checkpoint_every(checkpoint_every);
+            Ok(Inner::Reference(Session::new(r)))
         }
         Err(e) => Err(e.into()),
     }
@@ -387,7 +428,7 @@ fn json_value<T: serde::Serialize>(py: Python<'_>, v: &T) -> PyResult<Py<PyAny>>
 #[pymethods]
 impl Device {
     #[new]
-    #[pyo3(signature = (port, baud = 115_200, timeout = 2.0, retries = 2, config = None))]
+    #[pyo3(signature = (port, baud = 115_200, timeout = 2.0, retries = 2, config = None, checkpoint_every = DEFAULT_CHECKPOINT_EVERY))]
     fn new(
         py: Python<'_>,
         port: String,
@@ -395,6 +436,7 @@ impl Device {
         timeout: f64,
         retries: u32,
         config: Option<&Bound<'_, PyAny>>,
+        checkpoint_every: u32,
     ) -> PyResult<Self> {
         if !(timeout.is_finite() && timeout > 0.0 && timeout < 3600.0) {
             return Err(
@@ -407,7 +449,9 @@ impl Device {
             retries,
         };
         let p = port.clone();
-        let inner = py.detach(move || connect(&p, baud, options)).py_err(py)?;
+        let inner = py
+            .detach(move || connect(&p, baud, options, checkpoint_every))
+            .py_err(py)?;
         let dev = Device {
             dims: inner.dims(),
             inner: Mutex::new(Some(Box::new(inner))),
@@ -506,17 +550,40 @@ impl Device {
     /// ``Reset``: a fresh adapter under the device's current configuration.
     fn reset(&self, py: Python<'_>) -> PyResult<()> {
         self.with(py, |i| match i {
-            Inner::Firmware(s) => Ok(s.backend.reset()?),
-            Inner::Reference(s) => Ok(s.backend.reset()?),
+            Inner::Firmware(s) => {
+                s.backend.call::<_, 8, 8>(|l| Ok(l.reset()?))?;
+                Ok(s.backend.rebase::<8, 8>()?)
+            }
+            Inner::Reference(s) => {
+                s.backend.call::<_, 16, 16>(|l| Ok(l.reset()?))?;
+                Ok(s.backend.rebase::<16, 16>()?)
+            }
         })
+    }
+
+    /// How many times the device rebooted and was brought back: the last
+    /// checkpoint (taken every ``checkpoint_every`` steps) restored with
+    /// ``PutState`` and the steps since re-sent, so that the device holds
+    /// the state it would have had without the reboot.
+    #[getter]
+    fn recoveries(&self, py: Python<'_>) -> PyResult<u64> {
+        self.with(py, |i| Ok(recoveries(i)))
     }
 
     /// The device's ``Info`` (a fresh handshake) as a dict: protocol,
     /// firmware version, dims, frame limits, configuration and state digests.
     fn info(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        // A `GetState` first: a `Hello` alone would open a new session on a
+        // rebooted device without noticing the reboot.
         let info = self.with(py, |i| match i {
-            Inner::Firmware(s) => Ok(s.backend.hello()?),
-            Inner::Reference(s) => Ok(s.backend.hello()?),
+            Inner::Firmware(s) => Ok(s.backend.call::<_, 8, 8>(|l| {
+                l.state_digest()?;
+                Ok(l.hello()?)
+            })?),
+            Inner::Reference(s) => Ok(s.backend.call::<_, 16, 16>(|l| {
+                l.state_digest()?;
+                Ok(l.hello()?)
+            })?),
         })?;
         json_value(py, &info)
     }
@@ -525,8 +592,8 @@ impl Device {
     /// errors by kind, the adapter's counts.
     fn stats(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
         let stats = self.with(py, |i| match i {
-            Inner::Firmware(s) => Ok(s.backend.stats()?),
-            Inner::Reference(s) => Ok(s.backend.stats()?),
+            Inner::Firmware(s) => Ok(s.backend.call::<_, 8, 8>(|l| Ok(l.stats()?))?),
+            Inner::Reference(s) => Ok(s.backend.call::<_, 16, 16>(|l| Ok(l.stats()?))?),
         })?;
         json_value(py, &stats)
     }

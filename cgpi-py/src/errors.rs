@@ -13,6 +13,7 @@
 
 use cgpi_core::wire::{HandlerError, WireError};
 use cgpi_core::{CandidateField, ConfigError, DecideError, ObserveError, StateError};
+use cgpi_host::engine::EngineError;
 use cgpi_host::link::LinkError;
 use pyo3::prelude::*;
 
@@ -143,6 +144,17 @@ impl From<LinkError> for Failure {
                 other => Failure::Device(LinkError::Device(WireError::Handler(other)).to_string()),
             },
             e @ LinkError::Timeout { .. } => Failure::Timeout(e.to_string()),
+            other => Failure::Device(other.to_string()),
+        }
+    }
+}
+
+impl From<EngineError> for Failure {
+    fn from(e: EngineError) -> Self {
+        match e {
+            EngineError::Decide(d) => d.into(),
+            EngineError::Observe(o) => o.into(),
+            EngineError::Link(l) => l.into(),
             other => Failure::Device(other.to_string()),
         }
     }

@@ -1,17 +1,19 @@
 //! Where a step runs (the core in this process, or a device over
 //! `cgpi_host::link::Link`) and the step log being recorded.
 //!
-//! Owns: the [`Backend`] trait that `Adapter` and `Device` share, and
+//! Owns: the [`Backend`] trait that `Adapter` and `Device` share (a device's link runs inside the host's
+//! step recorder, which brings a rebooted device back), and
 //! [`Session`], a backend plus the optional step-log recording (written with
 //! `cgpi_host::steplog`, so `cgpi replay --check` reads it). Must not touch:
 //! the method, the protocol or the log format.
 
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Sink};
 use std::sync::{Arc, Mutex};
 
 use cgpi_core::profile::{FirmwareAdapter, ReferenceAdapter};
 use cgpi_core::{Adapter, Candidate, Config, Counters, Outcome, Scores, UpdateReport};
+use cgpi_host::engine::Recorder;
 use cgpi_host::link::{Link, SerialTransport};
 use cgpi_host::steplog::{LogCandidate, LogHeader, LogScores, LogWriter, Oracle, StepRecord};
 
@@ -76,39 +78,56 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Backend<N, 
     }
 }
 
+/// A device link wrapped in the host's [`Recorder`] without a log: the
+/// recorder keeps the last checkpoint (every `checkpoint_every` steps) and
+/// the steps since in memory, and after a device reboot
+/// ([`cgpi_host::link::LinkError::Rebooted`]) restores the checkpoint and
+/// re-sends them before retrying the request, exactly as `cgpi bridge` does.
+pub type DeviceLink<const N: usize, const F: usize> = Recorder<Link<SerialTransport, N, F>, Sink>;
+
 macro_rules! link_backend {
     ($n:literal, $f:literal, $adapter:ty) => {
-        impl Backend<$n, $f> for Link<SerialTransport, $n, $f> {
+        impl Backend<$n, $f> for DeviceLink<$n, $f> {
             fn begin_episode(&mut self) -> Result<(), Failure> {
-                Ok(Link::begin_episode(self)?)
+                Ok(Recorder::begin_episode::<$n, $f>(self)?)
             }
             fn decide(&mut self, c: &[Candidate<$f>]) -> Result<Scores<$n>, Failure> {
-                Ok(Link::decide(self, c)?)
+                Ok(Recorder::decide::<$n, $f>(self, c)?)
             }
             fn observe(&mut self, o: &Outcome) -> Result<UpdateReport, Failure> {
-                Ok(Link::observe(self, o)?)
+                let recorded = self.pending();
+                let report = Recorder::observe::<$n, $f>(self, o)?;
+                if !recorded {
+                    // The decision came with an uploaded state, not through
+                    // the recorder: the state after it is the new base.
+                    self.rebase::<$n, $f>()?;
+                }
+                Ok(report)
             }
             fn digest(&mut self) -> Result<u64, Failure> {
-                Ok(self.hello()?.state_digest)
+                // `GetState`'s digest, not `Hello`'s: it notices a reboot.
+                Ok(self.call::<_, $n, $f>(|l| Ok(l.state_digest()?))?)
             }
             fn state(&mut self) -> Result<Vec<u8>, Failure> {
-                Ok(self.get_state()?.0)
+                Ok(self.call::<_, $n, $f>(|l| Ok(l.get_state()?.0))?)
             }
             fn load_state(&mut self, blob: &[u8]) -> Result<(), Failure> {
                 // Checked here first, so a bad blob is refused with the
                 // core's reason before anything is sent.
                 <$adapter>::from_state(blob)?;
-                Ok(self.put_state(blob)?)
+                self.call::<_, $n, $f>(|l| Ok(l.put_state(blob)?))?;
+                Ok(self.rebase::<$n, $f>()?)
             }
             fn config(&mut self) -> Result<Config, Failure> {
-                let blob = self.get_state()?.0;
+                let blob = self.state()?;
                 Ok(*<$adapter>::from_state(&blob)?.config())
             }
             fn configure(&mut self, config: Config) -> Result<(), Failure> {
-                Ok(Link::configure(self, config)?)
+                self.call::<_, $n, $f>(|l| Ok(Link::configure(l, config)?))?;
+                Ok(self.rebase::<$n, $f>()?)
             }
             fn counters(&mut self) -> Result<Counters, Failure> {
-                let blob = self.get_state()?.0;
+                let blob = self.state()?;
                 Ok(*<$adapter>::from_state(&blob)?.counters())
             }
             fn dims(&self) -> [u16; 5] {

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import socket
 import subprocess
 import threading
 import time
@@ -111,13 +112,17 @@ def firmware_elf() -> Optional[Path]:
 
 
 class Qemu:
-    """The firmware under qemu-system-arm with its UART on a pty."""
+    """The firmware under qemu-system-arm with its UART on a pty; with
+    `monitor` (a socket path), QEMU's human monitor listens there, so that
+    `system_reset()` can reboot the board."""
 
-    def __init__(self, elf: Path):
+    def __init__(self, elf: Path, monitor: Optional[str] = None):
+        self.monitor = monitor
+        mon = f"unix:{monitor},server,nowait" if monitor else "none"
         self.proc = subprocess.Popen(
             [
                 "qemu-system-arm", "-machine", "mps2-an386", "-cpu", "cortex-m4",
-                "-display", "none", "-monitor", "none",
+                "-display", "none", "-monitor", mon,
                 "-semihosting-config", "enable=on,target=native",
                 "-serial", "pty", "-kernel", str(elf),
             ],
@@ -144,23 +149,43 @@ class Qemu:
             self.close()
             raise RuntimeError("QEMU did not announce its pty:\n" + "".join(self.lines))
 
+    def system_reset(self):
+        """Reboots the board (the monitor's `system_reset`): the firmware
+        starts again from its boot state, the pty stays."""
+        assert self.monitor, "QEMU was started without a monitor"
+        with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+            s.settimeout(10)
+            s.connect(self.monitor)
+            seen = b""
+            while b"(qemu)" not in seen:  # the banner and the first prompt
+                seen += s.recv(4096)
+            s.sendall(b"system_reset\n")
+            seen = b""
+            while b"(qemu)" not in seen:  # the command done, the next prompt
+                seen += s.recv(4096)
+
     def close(self):
         if self.proc.poll() is None:
             self.proc.kill()
         self.proc.wait(timeout=10)
 
 
-@pytest.fixture(scope="module")
-def qemu() -> Iterator[Qemu]:
-    """Boots the QEMU-board firmware. Required in CI (CGPI_FW_DIR set by
-    .ci/test.sh); skipped on a desk without a firmware build or QEMU."""
+def require_firmware() -> Path:
+    """The QEMU-board firmware. Required in CI (CGPI_FW_DIR set by
+    .ci/test.sh); the test is skipped on a desk without a firmware build or QEMU."""
     elf = firmware_elf()
     required = bool(os.environ.get("CGPI_FW_DIR")) or os.environ.get("CI") == "true"
     if elf is None or shutil.which("qemu-system-arm") is None:
         if required:
             pytest.fail("the firmware or qemu-system-arm is missing (bash .ci/fw-build.sh fw --release; .ci/setup.sh)")
         pytest.skip("no firmware build or no qemu-system-arm")
-    q = Qemu(elf)
+    return elf
+
+
+@pytest.fixture(scope="module")
+def qemu() -> Iterator[Qemu]:
+    """Boots the QEMU-board firmware (see `require_firmware`)."""
+    q = Qemu(require_firmware())
     time.sleep(0.2)
     yield q
     q.close()

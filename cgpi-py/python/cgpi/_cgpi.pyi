@@ -112,7 +112,9 @@ class Adapter:
     def configure(self, config: ConfigLike = None) -> None: ...
 
 class Device:
-    """A CGPI device over a serial port, with ``Adapter``'s methods."""
+    """A CGPI device over a serial port, with ``Adapter``'s methods; brought
+    back after a reboot from a checkpoint taken every ``checkpoint_every``
+    steps (a ``RuntimeWarning`` says so)."""
 
     def __init__(
         self,
@@ -121,9 +123,14 @@ class Device:
         timeout: float = 2.0,
         retries: int = 2,
         config: ConfigLike = None,
+        checkpoint_every: int = 100,
     ) -> None: ...
     @property
     def port(self) -> str: ...
+    @property
+    def recoveries(self) -> int:
+        """Device reboots recovered from (checkpoint restored, steps since re-sent)."""
+        ...
     @property
     def profile(self) -> Profile: ...
     @property
