@@ -64,3 +64,31 @@ def test_device_recovers_from_reboots_bit_for_bit(rebootable):
     # 25 begin_episode frames).
     assert dev.stats()["frames_ok"] < 325
     dev.close()
+
+
+def test_device_recovers_to_an_uploaded_state(rebootable):
+    # A state uploaded mid-decision (the pending decision inside the blob)
+    # becomes the checkpoint; a reboot before the observe and one after it
+    # both come back to where the in-process core is.
+    stream = make_stream("firmware", 20, seed=59)
+    a = cgpi.Adapter("firmware")
+    run_stream(a, stream[:12])
+    s = stream[12]
+    a.decide(s.z0, s.features, s.evidence, stop=s.stop)
+    dev = cgpi.Device(rebootable.pty, timeout=3.0, retries=4, checkpoint_every=5)
+    dev.load_state(a.state())
+    rebootable.system_reset()
+    with pytest.warns(RuntimeWarning, match="rebooted"):
+        got = dev.observe(s.action, s.grounded)
+    want = a.observe(s.action, s.grounded)
+    assert got.as_dict() == want.as_dict() or np.isnan(want.credit)
+    rest = stream[13:]
+    want_scores, _ = run_stream(a, rest)
+    rebootable.system_reset()
+    with pytest.warns(RuntimeWarning, match="rebooted"):
+        got_scores, _ = run_stream(dev, rest)
+    for gs, ws in zip(got_scores, want_scores):
+        assert np.array_equal(gs.probs.view(np.uint32), ws.probs.view(np.uint32))
+    assert dev.recoveries == 2
+    assert dev.digest() == a.digest()
+    dev.close()
