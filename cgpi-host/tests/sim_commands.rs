@@ -83,7 +83,7 @@ fn eval_runs_on_matterport_format_files_and_reports_json() {
 }
 
 #[test]
-fn an_empty_suite_is_an_error_not_a_panic() {
+fn a_zero_episode_count_is_an_error_not_a_panic() {
     let dir = std::env::temp_dir().join(format!("cgpi-demo-empty-{}", std::process::id()));
     for args in [
         vec!["demo", "--episodes", "0", "--out", dir.to_str().unwrap()],
@@ -94,7 +94,9 @@ fn an_empty_suite_is_an_error_not_a_panic() {
         let o = cgpi(&args);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains("the suite is empty"), "{args:?}: {err}");
+        // The command line refuses a zero count before any suite is built
+        // (`cgpi_sim`'s `EmptySuite` error is the library's own guard).
+        assert!(err.contains("must be at least 1"), "{args:?}: {err}");
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
 }
