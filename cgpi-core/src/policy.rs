@@ -10,12 +10,35 @@ use nalgebra::SVector;
 use crate::math;
 use crate::reranker::{Forward, Params};
 
-/// Max-subtracted log-softmax of `z` into `out` (same length; extra entries untouched).
+/// Lanes of the batched `exp` in [`log_softmax`] and [`drift`]: the
+/// exponentials of a chunk are computed together (they vectorise), then
+/// summed one by one in index order (the sums keep their order and bits).
+const EXP_CHUNK: usize = if SIMD_LANES { 8 } else { 1 };
+/// The loop nesting of [`adapted_logits`]: with vector units (x86-64,
+/// AArch64) the output layer and `tanh(r)` run with the candidates as lanes
+/// and the hidden layer two candidates at a time; on a scalar FPU (the
+/// Cortex-M4F, `target_arch = "arm"`) one candidate at a time, which needs
+/// fewer instructions there (QEMU `-icount`: full reference step 955 k
+/// instructions against 1.07 M with the lanes). Both orders compute every
+/// sum in the same order, so the bits are the same (the golden fixtures and
+/// the QEMU replay tests check this on both sides).
+const SIMD_LANES: bool = !cfg!(target_arch = "arm");
+
+/// Max-subtracted log-softmax of `z` into `out` (the first `min(len)`
+/// entries; extra entries of `out` untouched).
 pub fn log_softmax(z: &[f32], out: &mut [f32]) {
+    let n = z.len().min(out.len());
+    let (z, out) = (&z[..n], &mut out[..n]);
     let max = z
         .iter()
         .fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m });
-    let sum = z.iter().fold(0.0f32, |s, &x| s + math::exp(x - max));
+    let mut sum = 0.0f32;
+    for (zc, oc) in z.chunks(EXP_CHUNK).zip(out.chunks_mut(EXP_CHUNK)) {
+        for (o, &x) in oc.iter_mut().zip(zc) {
+            *o = math::exp(x - max);
+        }
+        sum = oc.iter().fold(sum, |s, &e| s + e);
+    }
     let lse = max + math::log(sum);
     for (o, &x) in out.iter_mut().zip(z) {
         *o = x - lse;
@@ -25,14 +48,18 @@ pub fn log_softmax(z: &[f32], out: &mut [f32]) {
 /// `D = sum_j pit_j (log pit_j - log pi0_j)`, every candidate (STOP included).
 /// A candidate with `pit_j = 0` contributes 0 (the limit of `p log p`).
 pub fn drift(log_pit: &[f32], log_pi0: &[f32]) -> f32 {
-    log_pit.iter().zip(log_pi0).fold(0.0f32, |d, (&lt, &l0)| {
-        let p = math::exp(lt);
-        if p > 0.0 {
-            d + p * (lt - l0)
-        } else {
-            d
+    let mut d = 0.0f32;
+    for (lt, l0) in log_pit.chunks(EXP_CHUNK).zip(log_pi0.chunks(EXP_CHUNK)) {
+        let mut p = [0.0f32; EXP_CHUNK];
+        for (pj, &x) in p.iter_mut().zip(lt) {
+            *pj = math::exp(x);
         }
-    })
+        d = p.iter().zip(lt.iter().zip(l0)).fold(
+            d,
+            |d, (&p, (&lt, &l0))| if p > 0.0 { d + p * (lt - l0) } else { d },
+        );
+    }
+    d
 }
 
 /// The adapted policy of one state under parameters `phi`, with the
@@ -66,6 +93,106 @@ impl<const N: usize, const H: usize> PolicyEval<N, H> {
     }
 }
 
+/// The reranker over the candidates of one state (at most `N` pairs
+/// `(z0_j, f_j)`; extra pairs are ignored): writes `z0_j`, `tanh(r_j)` and
+/// `zt_j = z0_j + alpha tanh(r_j)` (paper Eq. 1), hands each candidate's
+/// hidden activations to `keep`, and returns the number of candidates.
+///
+/// Every value has the bits of [`Params::forward`] (the same sums in the
+/// same order); only the loop nesting differs, so that each loop vectorises:
+/// the hidden layer runs per candidate with the hidden units inner, the
+/// output layer and both `tanh`s run with the candidates inner (the hidden
+/// activations are stored transposed, `ht[i][j] = h_ij`). Entries `n..N` are
+/// computed on zeros and must be ignored.
+#[inline]
+fn adapted_logits<'a, const N: usize, const F: usize, const H: usize>(
+    params: &Params<F, H>,
+    alpha: f32,
+    candidates: impl Iterator<Item = (f32, &'a SVector<f32, F>)>,
+    out: &mut Logits<N>,
+    mut keep: impl FnMut(usize, &[f32; H]),
+) -> usize {
+    let mut n = 0;
+    let mut candidates = candidates.zip(out.base.iter_mut()).map(|((z0, f), b)| {
+        *b = z0;
+        f
+    });
+    if SIMD_LANES {
+        let mut ht = [[0.0f32; N]; H];
+        // Two candidates at a time (see `Params::hidden_many`).
+        while let Some(fa) = candidates.next() {
+            let (ha, hb) = match candidates.next() {
+                Some(fb) => {
+                    let [ha, hb] = params.hidden_many([fa, fb]);
+                    (ha, Some(hb))
+                }
+                None => (params.hidden(fa), None),
+            };
+            for h in core::iter::once(&ha).chain(hb.as_ref()) {
+                for (row, &hi) in ht.iter_mut().zip(h) {
+                    if let Some(x) = row.get_mut(n) {
+                        *x = hi;
+                    }
+                }
+                keep(n, h);
+                n += 1;
+            }
+        }
+        // r_j = (((w2_0 h_0j + w2_1 h_1j) + ...) + w2_{H-1} h_{H-1,j}) + b2.
+        let r = &mut out.r;
+        let mut rows = params.w2.as_slice().iter().zip(&ht);
+        if let Some((&w, row)) = rows.next() {
+            for (rj, &h) in r.iter_mut().zip(row) {
+                *rj = w * h;
+            }
+        }
+        for (&w, row) in rows {
+            for (rj, &h) in r.iter_mut().zip(row) {
+                *rj += w * h;
+            }
+        }
+        for rj in r.iter_mut() {
+            *rj += params.b2;
+        }
+    } else {
+        for (f, rj) in candidates.zip(out.r.iter_mut()) {
+            let h = params.hidden(f);
+            *rj = params.output(&h);
+            keep(n, &h);
+            n += 1;
+        }
+    }
+    for (((t, zt), &z0), &rj) in out
+        .tanh_r
+        .iter_mut()
+        .zip(out.logits.iter_mut())
+        .zip(&out.base)
+        .zip(out.r.iter())
+    {
+        *t = math::tanh(rj);
+        *zt = z0 + alpha * *t;
+    }
+    n.min(N)
+}
+
+/// The per-candidate outputs of [`adapted_logits`].
+#[derive(Clone, Copy, Debug)]
+struct Logits<const N: usize> {
+    base: [f32; N],
+    r: [f32; N],
+    tanh_r: [f32; N],
+    logits: [f32; N],
+}
+
+impl<const N: usize> Logits<N> {
+    const ZERO: Self = Logits {
+        base: [0.0; N],
+        r: [0.0; N],
+        tanh_r: [0.0; N],
+        logits: [0.0; N],
+    };
+}
+
 /// Evaluates `pi0`, `pit` and `D` for one state given as `(z0_j, f_j)` pairs
 /// (at most `N`; extra pairs are ignored).
 pub fn evaluate<'a, const N: usize, const F: usize, const H: usize>(
@@ -73,7 +200,6 @@ pub fn evaluate<'a, const N: usize, const F: usize, const H: usize>(
     alpha: f32,
     candidates: impl Iterator<Item = (f32, &'a SVector<f32, F>)>,
 ) -> PolicyEval<N, H> {
-    let mut base = [0.0f32; N];
     let mut ev = PolicyEval {
         n: 0,
         log_pi0: [0.0; N],
@@ -86,22 +212,33 @@ pub fn evaluate<'a, const N: usize, const F: usize, const H: usize>(
         }; N],
         drift: 0.0,
     };
-    for ((((z0, f), b), (zt, t)), fw) in candidates
-        .zip(base.iter_mut())
-        .zip(ev.logits.iter_mut().zip(ev.tanh_r.iter_mut()))
-        .zip(ev.forward.iter_mut())
+    let mut out = Logits::<N>::ZERO;
+    let forward = &mut ev.forward;
+    let n = adapted_logits(params, alpha, candidates, &mut out, |j, h| {
+        if let Some(fw) = forward.get_mut(j) {
+            fw.hidden = SVector::from(*h);
+        }
+    });
+    ev.n = n;
+    for ((fw, &r), ((t, zt), (&tr, &z))) in ev
+        .forward
+        .iter_mut()
+        .zip(&out.r)
+        .zip(
+            ev.tanh_r
+                .iter_mut()
+                .zip(ev.logits.iter_mut())
+                .zip(out.tanh_r.iter().zip(&out.logits)),
+        )
+        .take(n)
     {
-        *fw = params.forward(f);
-        *t = math::tanh(fw.r);
-        *b = z0;
-        // Paper Eq. 1.
-        *zt = z0 + alpha * *t;
-        ev.n += 1;
+        fw.r = r;
+        *t = tr;
+        *zt = z;
     }
-    // `min(N)`: no more than N pairs were zipped; it lets the optimiser see
-    // that the slices below are in bounds (panic-never build, issue 9).
-    let n = ev.n.min(N);
-    log_softmax(&base[..n], &mut ev.log_pi0[..n]);
+    // `n <= N` (from `adapted_logits`) lets the optimiser see that the
+    // slices below are in bounds (panic-never build, issue 9).
+    log_softmax(&out.base[..n], &mut ev.log_pi0[..n]);
     log_softmax(&ev.logits[..n], &mut ev.log_pit[..n]);
     ev.drift = drift(&ev.log_pit[..n], &ev.log_pi0[..n]);
     ev
@@ -114,15 +251,10 @@ pub fn log_prob<'a, const N: usize, const F: usize, const H: usize>(
     candidates: impl Iterator<Item = (f32, &'a SVector<f32, F>)>,
     action: usize,
 ) -> f32 {
-    let mut logits = [0.0f32; N];
-    let mut n = 0;
-    for ((z0, f), zt) in candidates.zip(logits.iter_mut()) {
-        *zt = z0 + alpha * math::tanh(params.forward(f).r);
-        n += 1;
-    }
-    let n = n.min(N);
+    let mut out = Logits::<N>::ZERO;
+    let n = adapted_logits(params, alpha, candidates, &mut out, |_, _| {});
     let mut log_pit = [0.0f32; N];
-    log_softmax(&logits[..n], &mut log_pit[..n]);
+    log_softmax(&out.logits[..n], &mut log_pit[..n]);
     log_pit.get(action).copied().unwrap_or(f32::NAN)
 }
 

@@ -75,8 +75,23 @@ impl<const F: usize, const H: usize> Params<F, H> {
     /// without changing any sum.
     #[inline]
     pub fn forward(&self, f: &SVector<f32, F>) -> Forward<H> {
+        let hidden = SVector::<f32, H>::from(self.hidden(f));
+        Forward {
+            hidden,
+            r: self.output(hidden.as_slice()),
+        }
+    }
+
+    /// `tanh(W1 f + b1)`, the first half of [`Params::forward`].
+    ///
+    /// Plain slices and arrays throughout (nalgebra's matrix iterators hide
+    /// the contiguous layout from the optimiser): the `W1 f` sums run over
+    /// columns with the hidden units inner, and `tanh` over the units, so
+    /// both vectorise across units without reordering any sum.
+    #[inline]
+    pub fn hidden(&self, f: &SVector<f32, F>) -> [f32; H] {
         let mut u = [0.0f32; H];
-        let mut columns = self.w1.as_slice().chunks_exact(H).zip(f.iter());
+        let mut columns = self.w1.as_slice().chunks_exact(H).zip(f.as_slice());
         if let Some((col, &fj)) = columns.next() {
             for (ui, &w) in u.iter_mut().zip(col) {
                 *ui = w * fj;
@@ -87,11 +102,48 @@ impl<const F: usize, const H: usize> Params<F, H> {
                 *ui += w * fj;
             }
         }
-        let mut hidden = SVector::<f32, H>::zeros();
-        for ((h, &ui), &b) in hidden.iter_mut().zip(&u).zip(self.b1.iter()) {
-            *h = crate::math::tanh(ui + b);
+        for (ui, &b) in u.iter_mut().zip(self.b1.as_slice()) {
+            *ui = crate::math::tanh(*ui + b);
         }
-        let mut terms = self.w2.iter().zip(hidden.iter());
+        u
+    }
+
+    /// [`Params::hidden`] of `K` candidates at once, bit for bit the same:
+    /// interleaving independent candidates gives the processor independent
+    /// chains of additions to overlap (each sum still runs in its own order).
+    #[inline]
+    pub fn hidden_many<const K: usize>(&self, f: [&SVector<f32, F>; K]) -> [[f32; H]; K] {
+        let mut u = [[0.0f32; H]; K];
+        let mut columns = self.w1.as_slice().chunks_exact(H).enumerate();
+        if let Some((_, col)) = columns.next() {
+            for (uk, fk) in u.iter_mut().zip(&f) {
+                let fj = fk.as_slice().first().copied().unwrap_or(0.0);
+                for (ui, &w) in uk.iter_mut().zip(col) {
+                    *ui = w * fj;
+                }
+            }
+        }
+        for (j, col) in columns {
+            for (uk, fk) in u.iter_mut().zip(&f) {
+                let fj = fk.as_slice().get(j).copied().unwrap_or(0.0);
+                for (ui, &w) in uk.iter_mut().zip(col) {
+                    *ui += w * fj;
+                }
+            }
+        }
+        for uk in u.iter_mut() {
+            for (ui, &b) in uk.iter_mut().zip(self.b1.as_slice()) {
+                *ui = crate::math::tanh(*ui + b);
+            }
+        }
+        u
+    }
+
+    /// `r = (((w2_0 h_0 + w2_1 h_1) + ...) + w2_{H-1} h_{H-1}) + b2`, the
+    /// second half of [`Params::forward`].
+    #[inline]
+    pub fn output(&self, hidden: &[f32]) -> f32 {
+        let mut terms = self.w2.as_slice().iter().zip(hidden);
         let mut r = match terms.next() {
             Some((&w, &h)) => w * h,
             None => 0.0,
@@ -99,10 +151,7 @@ impl<const F: usize, const H: usize> Params<F, H> {
         for (&w, &h) in terms {
             r += w * h;
         }
-        Forward {
-            hidden,
-            r: r + self.b2,
-        }
+        r + self.b2
     }
 
     /// Adds `dr * d r_phi(f) / d phi` to `grad` (backward pass of one candidate).
