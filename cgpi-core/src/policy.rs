@@ -28,7 +28,9 @@ const SIMD_LANES: bool = !cfg!(target_arch = "arm");
 /// entries; extra entries of `out` untouched).
 pub fn log_softmax(z: &[f32], out: &mut [f32]) {
     let n = z.len().min(out.len());
-    let (z, out) = (&z[..n], &mut out[..n]);
+    let (Some(z), Some(out)) = (z.get(..n), out.get_mut(..n)) else {
+        return; // cannot happen: n is at most both lengths
+    };
     let max = z
         .iter()
         .fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m });
