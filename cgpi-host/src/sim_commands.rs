@@ -369,7 +369,7 @@ pub fn sweep(
                     hypothesis_noise: (2.0 * noise).max(world.hypothesis_noise),
                     ..world
                 },
-                Premises::Calibrated => {
+                Premises::Calibrated | Premises::CalibratedV1 => {
                     PerceptionParams { shift, ..world }.with_grounded_noise(noise)
                 }
             };
@@ -569,7 +569,7 @@ pub fn calibrate(o: &CalibrateOptions) -> Result<(), String> {
     let mut params = PerceptionParams::calibrated();
     let mut search_log = Vec::new();
     if o.search {
-        let progress = bar((search_size() * tuning.len()) as u64, "grid points");
+        let progress = bar(search_size() as u64, "grid points (at most)");
         let (p, log) = search(&tuning, &o.seeds, SEARCH_START, &|| progress.inc(1))
             .map_err(|e| e.to_string())?;
         progress.finish_and_clear();

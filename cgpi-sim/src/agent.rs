@@ -8,7 +8,9 @@
 //! Two named premise sets ([`Premises`]) are kept, so that earlier results
 //! stay reproducible: `calibrated` (the default since issue 11) and
 //! `original` (the premises every result before issue 11 was measured
-//! under). Both are written down here before any result was looked at; the
+//! under). `calibrated-v1` is the calibrated set with its first fit's
+//! evidence parameters, under which the first calibrated results were
+//! measured. Both are written down here before any result was looked at; the
 //! calibrated set's numeric parameters were then fitted on tuning worlds
 //! only (`cgpi calibrate`, `calibrate.rs`), never on CGPI.
 //!
@@ -160,17 +162,27 @@ pub enum Premises {
     /// Issue 11's premises, parameters fitted to the published baselines.
     #[default]
     Calibrated,
+    /// The same premises with the first fit's evidence parameters (grounded
+    /// noise 0.3, hypothesis noise 0.2), every result measured before the
+    /// evidence stages were refitted.
+    #[serde(rename = "calibrated-v1")]
+    CalibratedV1,
     /// The premises before issue 11 (every earlier result).
     Original,
 }
 
 impl Premises {
-    pub const ALL: [Premises; 2] = [Premises::Calibrated, Premises::Original];
+    pub const ALL: [Premises; 3] = [
+        Premises::Calibrated,
+        Premises::CalibratedV1,
+        Premises::Original,
+    ];
 
     /// The name on the command line (`--world`).
     pub fn name(self) -> &'static str {
         match self {
             Premises::Calibrated => "calibrated",
+            Premises::CalibratedV1 => "calibrated-v1",
             Premises::Original => "original",
         }
     }
@@ -179,8 +191,14 @@ impl Premises {
     pub fn params(self) -> PerceptionParams {
         match self {
             Premises::Calibrated => PerceptionParams::calibrated(),
+            Premises::CalibratedV1 => PerceptionParams::calibrated_v1(),
             Premises::Original => PerceptionParams::original(),
         }
+    }
+
+    /// Whether the world follows the calibrated premises (either fit).
+    pub fn is_calibrated(self) -> bool {
+        !matches!(self, Premises::Original)
     }
 }
 
@@ -190,7 +208,9 @@ impl core::str::FromStr for Premises {
         Premises::ALL
             .into_iter()
             .find(|p| p.name() == s)
-            .ok_or_else(|| format!("unknown world {s:?}; known: calibrated, original"))
+            .ok_or_else(|| {
+                format!("unknown world {s:?}; known: calibrated, calibrated-v1, original")
+            })
     }
 }
 
@@ -266,21 +286,39 @@ impl PerceptionParams {
     /// ../shared/data/mp3d --search` chose on tuning worlds, starting from
     /// [`crate::calibrate::SEARCH_START`] (see `calibrate.rs` for the search
     /// and the targets).
+    ///
+    /// The first fit (grounded noise 0.3, hypothesis noise 0.2) missed the
+    /// grounded-evidence CPC on generated houses by 0.006; it is kept as
+    /// [`PerceptionParams::calibrated_v1`]. These are the alternating
+    /// evidence stages' result; the backbone's parameters did not change.
     pub const fn calibrated() -> Self {
         PerceptionParams {
             premises: Premises::Calibrated,
             shift: 3.0,
             stop_bias: 1.0,
             backbone_noise: 0.45,
-            hypothesis_noise: 0.2,
-            grounded_noise: 0.3,
+            hypothesis_noise: 0.4,
+            grounded_noise: 0.225,
             confidence: 6.0,
             unseen_noise: 0.0,
             domain_jitter: 0.3,
-            nuisance: 0.3,
+            nuisance: 0.225,
             hypothesis_share: 0.5,
             misread: 0.25,
             unseen_misread: 0.05,
+        }
+    }
+
+    /// The calibrated premises with the first fit's parameters (before the
+    /// evidence stages alternated): every figure measured under
+    /// `--world calibrated` until then.
+    pub const fn calibrated_v1() -> Self {
+        PerceptionParams {
+            premises: Premises::CalibratedV1,
+            hypothesis_noise: 0.2,
+            grounded_noise: 0.3,
+            nuisance: 0.3,
+            ..PerceptionParams::calibrated()
         }
     }
 
@@ -288,7 +326,7 @@ impl PerceptionParams {
     /// nuisance tied to it by premise 6 of the calibrated set) set to `g`.
     pub fn with_grounded_noise(self, g: f32) -> Self {
         let nuisance = match self.premises {
-            Premises::Calibrated => g,
+            Premises::Calibrated | Premises::CalibratedV1 => g,
             Premises::Original => self.nuisance,
         };
         PerceptionParams {
@@ -346,7 +384,7 @@ impl SimWorld {
             .collect();
         let mut angle = 2.0 * core::f32::consts::PI * rng.unit();
         let sign = if rng.below(2) == 0 { 1.0 } else { -1.0 };
-        if params.premises == Premises::Calibrated {
+        if params.premises.is_calibrated() {
             let mut d = SimRng::new(domain ^ 0xD0_3A1D);
             angle = 2.0 * core::f32::consts::PI * d.unit() + params.domain_jitter * rng.normal();
         }
@@ -381,7 +419,7 @@ impl EpisodeContext {
     pub fn draw(params: &PerceptionParams, seed: u64, world: &SimWorld, goal: usize) -> Self {
         let mut level = [0.0; K];
         let mut believed_goal = None;
-        if params.premises == Premises::Calibrated {
+        if params.premises.is_calibrated() {
             let mut rng = SimRng::new(seed ^ 0xE915_0DE5);
             for x in &mut level {
                 *x = params.nuisance * rng.normal();
@@ -485,7 +523,9 @@ pub fn make_step_in(
 ) -> (Vec<Candidate<F>>, StepTruth) {
     match params.premises {
         Premises::Original => make_step_original(world, u, goal, visited, params, rng),
-        Premises::Calibrated => make_step_calibrated(world, u, goal, visited, params, episode, rng),
+        Premises::Calibrated | Premises::CalibratedV1 => {
+            make_step_calibrated(world, u, goal, visited, params, episode, rng)
+        }
     }
 }
 
@@ -667,7 +707,7 @@ pub fn grounded_in(
     rng: &mut SimRng,
 ) -> Evidence {
     let mut e = grounded(q, revisit, params, rng);
-    if params.premises == Premises::Calibrated {
+    if params.premises.is_calibrated() {
         for (x, l) in e.iter_mut().zip(level) {
             *x += l;
         }

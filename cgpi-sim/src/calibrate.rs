@@ -23,6 +23,17 @@
 //! `hypothesis_share`. Each
 //! stage is a small grid, scored by the squared distance to its targets in
 //! target-tolerance units, summed over every tuning source.
+//!
+//! The two evidence stages are coupled: the evidence is normalised by the
+//! seen worlds' statistics of *all* of it (`run::seen_statistics`, method.md
+//! §2), so the hypothesis parameters move the normalised grounded evidence
+//! too, and the grounded noise (with the nuisance tied to it) moves the
+//! hypothesis. A single pass fitted `grounded_noise` under the start's
+//! hypothesis parameters and then left the grounded CPC on generated houses
+//! at 0.354, outside its band, once stage D had changed them. So stages C
+//! and D score the same joint loss (both absolute signals' CPC,
+//! [`EVIDENCE_KEYS`]) and alternate, up to [`EVIDENCE_ROUNDS`] rounds,
+//! until a round leaves the parameters where it found them.
 
 use cgpi_core::Config;
 use serde::Serialize;
@@ -399,6 +410,8 @@ pub fn loss(m: &Measured, keys: &[&str]) -> f64 {
 #[derive(Clone, Debug, Serialize)]
 pub struct SearchPoint {
     pub stage: &'static str,
+    /// The round of the alternating evidence stages C and D (0 for A, T, B).
+    pub round: usize,
     pub params: PerceptionParams,
     pub loss: f64,
 }
@@ -406,6 +419,7 @@ pub struct SearchPoint {
 #[allow(clippy::too_many_arguments)]
 fn best_of(
     stage: &'static str,
+    round: usize,
     sources: &[Source],
     seeds: &[u64],
     candidates: Vec<PerceptionParams>,
@@ -423,6 +437,7 @@ fn best_of(
         progress();
         log.push(SearchPoint {
             stage,
+            round,
             params: p,
             loss: l,
         });
@@ -437,25 +452,38 @@ fn best_of(
 
 /// The grids of the search, in order: stage A `backbone_noise` x
 /// `misread`; stage T `confidence`; stage B `shift` x `stop_bias` x
-/// `unseen_misread`; stage C `grounded_noise`; stage D `hypothesis_noise` x
-/// `hypothesis_share`.
+/// `unseen_misread`; then, alternating for up to [`EVIDENCE_ROUNDS`] rounds,
+/// stage C `grounded_noise` and stage D `hypothesis_noise` x
+/// `hypothesis_share`. The grounded-noise grid is finer between 0.2 and
+/// 0.3, where the first single-pass search left the houses' CPC 0.006
+/// outside its band.
 pub const GRID_BACKBONE_NOISE: [f32; 6] = [0.1, 0.2, 0.3, 0.45, 0.6, 0.8];
 pub const GRID_MISREAD: [f32; 5] = [0.05, 0.1, 0.15, 0.2, 0.25];
 pub const GRID_CONFIDENCE: [f32; 5] = [1.5, 2.0, 3.0, 4.0, 6.0];
 pub const GRID_SHIFT: [f32; 5] = [0.5, 1.0, 1.5, 2.0, 3.0];
 pub const GRID_STOP_BIAS: [f32; 4] = [0.0, 0.5, 1.0, 2.0];
 pub const GRID_UNSEEN_MISREAD: [f32; 4] = [0.0, 0.05, 0.1, 0.15];
-pub const GRID_GROUNDED_NOISE: [f32; 8] = [0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0];
+pub const GRID_GROUNDED_NOISE: [f32; 11] =
+    [0.1, 0.15, 0.2, 0.225, 0.25, 0.275, 0.3, 0.4, 0.5, 0.7, 1.0];
 pub const GRID_HYPOTHESIS_NOISE: [f32; 5] = [0.2, 0.4, 0.7, 1.0, 1.5];
 pub const GRID_HYPOTHESIS_SHARE: [f32; 5] = [0.0, 0.25, 0.5, 0.75, 1.0];
 
-/// Number of grid points [`search`] evaluates.
+/// Most rounds of the alternating evidence stages C and D.
+pub const EVIDENCE_ROUNDS: usize = 3;
+
+/// The targets both evidence stages score: one joint loss, so that each
+/// stage can only lower it (coordinate descent) and the rounds settle.
+pub const EVIDENCE_KEYS: [&str; 2] = ["cpc_grounded_evidence", "cpc_absolute_hypothesis"];
+
+/// Most grid points [`search`] evaluates (fewer when the evidence stages
+/// settle before [`EVIDENCE_ROUNDS`]).
 pub fn search_size() -> usize {
     GRID_BACKBONE_NOISE.len() * GRID_MISREAD.len()
         + GRID_CONFIDENCE.len()
         + GRID_SHIFT.len() * GRID_STOP_BIAS.len() * GRID_UNSEEN_MISREAD.len()
-        + GRID_GROUNDED_NOISE.len()
-        + GRID_HYPOTHESIS_NOISE.len() * GRID_HYPOTHESIS_SHARE.len()
+        + EVIDENCE_ROUNDS
+            * (GRID_GROUNDED_NOISE.len()
+                + GRID_HYPOTHESIS_NOISE.len() * GRID_HYPOTHESIS_SHARE.len())
 }
 
 /// The staged grid search from `start` (the calibrated premises; its other
@@ -486,6 +514,7 @@ pub fn search(
     }
     p = best_of(
         "A: backbone_noise, misread -> frozen seen SR/SPL",
+        0,
         sources,
         seeds,
         grid,
@@ -496,6 +525,7 @@ pub fn search(
     )?;
     p = best_of(
         "T: confidence -> Tent's SR change (seen, unseen)",
+        0,
         sources,
         seeds,
         GRID_CONFIDENCE
@@ -528,6 +558,7 @@ pub fn search(
     }
     p = best_of(
         "B: shift, stop_bias, unseen_misread -> frozen unseen SR/SPL",
+        0,
         sources,
         seeds,
         grid,
@@ -536,44 +567,68 @@ pub fn search(
         &mut log,
         progress,
     )?;
+    p = evidence_stages(sources, seeds, p, &mut log, progress)?;
+    Ok((p, log))
+}
+
+/// Stages C and D of [`search`] from `start`, alternating until a round
+/// leaves the parameters unchanged (at most [`EVIDENCE_ROUNDS`] rounds).
+/// Only the evidence parameters move; the frozen backbone's and Tent's
+/// figures do not depend on them.
+pub fn evidence_stages(
+    sources: &[Source],
+    seeds: &[u64],
+    start: PerceptionParams,
+    log: &mut Vec<SearchPoint>,
+    progress: &dyn Fn(),
+) -> Result<PerceptionParams, EmptySuite> {
     let absolute = Scope {
         frozen: false,
         tent: false,
         absolute: true,
         predictions: false,
     };
-    p = best_of(
-        "C: grounded_noise (= nuisance) -> grounded-evidence CPC",
-        sources,
-        seeds,
-        GRID_GROUNDED_NOISE
-            .iter()
-            .map(|&x| p.with_grounded_noise(x))
-            .collect(),
-        absolute,
-        &["cpc_grounded_evidence"],
-        &mut log,
-        progress,
-    )?;
-    let mut grid = Vec::new();
-    for &hypothesis_noise in &GRID_HYPOTHESIS_NOISE {
-        for &hypothesis_share in &GRID_HYPOTHESIS_SHARE {
-            grid.push(PerceptionParams {
-                hypothesis_noise,
-                hypothesis_share,
-                ..p
-            });
+    let mut p = start;
+    for round in 1..=EVIDENCE_ROUNDS {
+        let before = p;
+        p = best_of(
+            "C: grounded_noise (= nuisance) -> both absolute signals' CPC",
+            round,
+            sources,
+            seeds,
+            GRID_GROUNDED_NOISE
+                .iter()
+                .map(|&x| p.with_grounded_noise(x))
+                .collect(),
+            absolute,
+            &EVIDENCE_KEYS,
+            log,
+            progress,
+        )?;
+        let mut grid = Vec::new();
+        for &hypothesis_noise in &GRID_HYPOTHESIS_NOISE {
+            for &hypothesis_share in &GRID_HYPOTHESIS_SHARE {
+                grid.push(PerceptionParams {
+                    hypothesis_noise,
+                    hypothesis_share,
+                    ..p
+                });
+            }
+        }
+        p = best_of(
+            "D: hypothesis_noise, hypothesis_share -> both absolute signals' CPC",
+            round,
+            sources,
+            seeds,
+            grid,
+            absolute,
+            &EVIDENCE_KEYS,
+            log,
+            progress,
+        )?;
+        if p == before {
+            break;
         }
     }
-    p = best_of(
-        "D: hypothesis_noise, hypothesis_share -> absolute-hypothesis CPC",
-        sources,
-        seeds,
-        grid,
-        absolute,
-        &["cpc_absolute_hypothesis"],
-        &mut log,
-        progress,
-    )?;
-    Ok((p, log))
+    Ok(p)
 }

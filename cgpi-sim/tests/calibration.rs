@@ -4,8 +4,12 @@
 //!   figures the README printed then, committed in 540ce61).
 //! * `calibrated` is pinned: its frozen backbone's output and the seen
 //!   evidence statistics on a small fixed suite are golden values (written
-//!   down from `cgpi calibrate`'s parameters when they were chosen), so any
+//!   down from a run of this test when the parameters were chosen), so any
 //!   change to the calibrated world shows up here.
+//! * `calibrated-v1` (the first fit, before the evidence stages were
+//!   refitted) keeps the golden values recorded for it then, so its results
+//!   stay reproducible. The refit changed only evidence parameters, which
+//!   the frozen backbone never reads: its output is the same under both.
 //! * On the real Room-to-Room data, when `../shared/data/mp3d` is present
 //!   (CI has it), the calibrated frozen backbone's val_seen output is pinned
 //!   too; without the directory that test says so and passes.
@@ -43,6 +47,14 @@ fn the_premise_sets_are_named_and_calibrated_is_the_default() {
     assert_eq!(PerceptionParams::default(), PerceptionParams::calibrated());
     assert_eq!("calibrated".parse::<Premises>(), Ok(Premises::Calibrated));
     assert_eq!("original".parse::<Premises>(), Ok(Premises::Original));
+    assert_eq!(
+        "calibrated-v1".parse::<Premises>(),
+        Ok(Premises::CalibratedV1)
+    );
+    assert_eq!(
+        Premises::CalibratedV1.params(),
+        PerceptionParams::calibrated_v1()
+    );
     assert!("nonsense".parse::<Premises>().is_err());
     assert_eq!(Premises::Original.params(), PerceptionParams::original());
 }
@@ -69,17 +81,22 @@ fn original_premises_reproduce_the_earlier_demo() {
     assert!((spl - 87.3).abs() <= 0.5, "cgpi SPL {spl}");
 }
 
-/// Golden output of the calibrated world on the fixed suites below.
+/// Golden output of the calibrated worlds on the fixed suites below.
 /// (SR %, SPL %, NE m) of the frozen backbone, 60 episodes, seed 11:
-/// seen-like houses, then unseen houses; the seen statistics of that suite.
+/// seen-like houses, then unseen houses (recorded under `calibrated-v1`
+/// when it was chosen; the same under `calibrated`, whose refit moved only
+/// evidence parameters); the seen evidence statistics of that suite.
 const PINNED_SEEN: (f64, f64, f64) = (71.66666666666667, 67.73766339190193, 1.978030558427175);
 const PINNED_UNSEEN: (f64, f64, f64) = (68.33333333333333, 55.914243998678614, 2.4125000099341074);
-const PINNED_MU: [f32; 4] = [0.054974005, -0.1837291, -0.1955205, 0.40122503];
-const PINNED_SIGMA: [f32; 4] = [0.843115, 0.98527694, 0.73916006, 0.7215486];
+/// `calibrated-v1` (grounded noise = nuisance 0.3, hypothesis noise 0.2).
+const PINNED_V1_MU: [f32; 4] = [0.054974005, -0.1837291, -0.1955205, 0.40122503];
+const PINNED_V1_SIGMA: [f32; 4] = [0.843115, 0.98527694, 0.73916006, 0.7215486];
+/// `calibrated` (grounded noise = nuisance 0.225, hypothesis noise 0.4),
+/// recorded from this test's run when the refit was chosen.
+const PINNED_MU: [f32; 4] = [0.055424634, -0.18862124, -0.19209294, 0.39038637];
+const PINNED_SIGMA: [f32; 4] = [0.85363996, 0.979763, 0.77082074, 0.73756784];
 
-#[test]
-fn calibrated_output_on_a_small_fixed_suite_is_pinned() {
-    let p = PerceptionParams::calibrated();
+fn check_pinned(p: PerceptionParams, mu: [f32; 4], sigma: [f32; 4]) {
     let o = opts(11, p);
     let close = |a: (f64, f64, f64), b: (f64, f64, f64)| {
         (a.0 - b.0).abs() < 1e-9 && (a.1 - b.1).abs() < 1e-9 && (a.2 - b.2).abs() < 1e-5
@@ -89,20 +106,33 @@ fn calibrated_output_on_a_small_fixed_suite_is_pinned() {
     let unseen = nav(&unseen_suite, &o, &frozen());
     let stats = suite_config(&unseen_suite, Config::default(), &o).evidence;
     eprintln!(
-        "seen {seen:?} unseen {unseen:?} mu {:?} sigma {:?}",
-        stats.mu, stats.sigma
+        "{}: seen {seen:?} unseen {unseen:?} mu {:?} sigma {:?}",
+        p.premises, stats.mu, stats.sigma
     );
     assert!(close(seen, PINNED_SEEN), "seen-like frozen {seen:?}");
     assert!(close(unseen, PINNED_UNSEEN), "unseen frozen {unseen:?}");
     for k in 0..4 {
         assert!(
-            (stats.mu[k] - PINNED_MU[k]).abs() < 1e-5
-                && (stats.sigma[k] - PINNED_SIGMA[k]).abs() < 1e-5,
+            (stats.mu[k] - mu[k]).abs() < 1e-5 && (stats.sigma[k] - sigma[k]).abs() < 1e-5,
             "seen statistics mu {:?} sigma {:?}",
             stats.mu,
             stats.sigma
         );
     }
+}
+
+#[test]
+fn calibrated_output_on_a_small_fixed_suite_is_pinned() {
+    check_pinned(PerceptionParams::calibrated(), PINNED_MU, PINNED_SIGMA);
+}
+
+#[test]
+fn the_first_calibrated_fit_stays_reproducible_as_calibrated_v1() {
+    check_pinned(
+        PerceptionParams::calibrated_v1(),
+        PINNED_V1_MU,
+        PINNED_V1_SIGMA,
+    );
 }
 
 /// `../shared/data/mp3d` beside the checkout (or `$CGPI_MP3D`).
@@ -115,7 +145,8 @@ fn mp3d_dir() -> Option<PathBuf> {
     dir.join("R2R_val_seen.json").exists().then_some(dir)
 }
 
-/// The frozen backbone on the first 100 val_seen episodes, seen-like, seed 1.
+/// The frozen backbone on the first 100 val_seen episodes, seen-like, seed 1
+/// (recorded under `calibrated-v1`; the refit did not move the backbone).
 const PINNED_VAL_SEEN: (f64, f64, f64) = (72.0, 67.79833956949355, 1.97940121114254);
 
 #[test]
