@@ -10,6 +10,9 @@
 //!   refitted) keeps the golden values recorded for it then, so its results
 //!   stay reproducible. The refit changed only evidence parameters, which
 //!   the frozen backbone never reads: its output is the same under both.
+//! * Independent bounds: on the same small suite, the calibrated default's
+//!   absolute signals fall within the calibration targets' bands, grounded
+//!   evidence above the hypothesis.
 //! * On the real Room-to-Room data, when `../shared/data/mp3d` is present
 //!   (CI has it), the calibrated frozen backbone's val_seen output is pinned
 //!   too; without the directory that test says so and passes.
@@ -18,7 +21,9 @@ use std::path::PathBuf;
 
 use cgpi_core::Config;
 use cgpi_sim::agent::{PerceptionParams, Premises};
-use cgpi_sim::eval::{builtin_suite, builtin_suite_in, score, suite_config, Mp3dData, Suite};
+use cgpi_sim::eval::{
+    all_methods, builtin_suite, builtin_suite_in, score, suite_config, Mp3dData, Suite,
+};
 use cgpi_sim::run::{run, Method, MethodSpec, RunOptions};
 
 fn frozen() -> MethodSpec {
@@ -167,4 +172,46 @@ fn calibrated_output_on_r2r_val_seen_is_pinned_when_the_data_is_present() {
             && (got.2 - PINNED_VAL_SEEN.2).abs() < 1e-5,
         "val_seen frozen {got:?}"
     );
+}
+
+/// CPC of the two absolute signals (absolute hypothesis, grounded
+/// evidence) on the unseen houses of the small fixed suite.
+fn absolute_cpc(p: PerceptionParams) -> (f64, f64) {
+    let o = opts(11, p);
+    let suite = builtin_suite_in(11, 60, &p, false);
+    let cfg = suite_config(&suite, Config::default(), &o);
+    let cpc = |name: &str| {
+        let spec = all_methods(cfg)
+            .into_iter()
+            .find(|m| m.name == name)
+            .unwrap();
+        score(&suite, 11, &run(&suite.worlds, &suite.stream, &spec, &o))
+            .unwrap()
+            .cpc
+            .unwrap()
+    };
+    (
+        cpc("signal-absolute-hypothesis"),
+        cpc("signal-grounded-evidence"),
+    )
+}
+
+/// Independent bounds, not golden values: these runs adapt (each signal
+/// drives CGPI's update), so they depend on the core's arithmetic. On the
+/// small suite the calibrated default's absolute signals fall within the
+/// calibration targets' bands (recorded when the refit was chosen: absolute
+/// hypothesis 0.321, grounded evidence 0.443; target 0.30 and 0.41, each
+/// ± 0.05), and the observed grounded evidence tracks progress better than
+/// the pre-action hypothesis, which inherits part of the backbone's belief
+/// error (premises 4 and 5 in `agent.rs`).
+#[test]
+fn the_absolute_signals_meet_their_targets_on_the_small_suite() {
+    let (hypothesis, grounded) = absolute_cpc(PerceptionParams::calibrated());
+    eprintln!("absolute hypothesis {hypothesis}, grounded evidence {grounded}");
+    assert!(
+        (hypothesis - 0.30).abs() <= 0.05,
+        "hypothesis CPC {hypothesis}"
+    );
+    assert!((grounded - 0.41).abs() <= 0.05, "grounded CPC {grounded}");
+    assert!(grounded > hypothesis, "{grounded} <= {hypothesis}");
 }
