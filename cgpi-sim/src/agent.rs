@@ -111,10 +111,10 @@
 //!
 //! Fitted on tuning worlds (`calibrate.rs`): `backbone_noise`, `misread`
 //! (seen SR/SPL), `confidence` (Tent's SR change), `shift`, `stop_bias`,
-//! `unseen_misread` (unseen SR/SPL), `grounded_noise`
-//! (grounded-evidence CPC) and `hypothesis_noise`, `hypothesis_share`
-//! (absolute-hypothesis CPC); the Tent target is checked, not fitted. Not fitted, and predicted:
-//! the reference-relative signals' CPC/WUR and everything CGPI does.
+//! `unseen_misread` (unseen SR/SPL), and jointly `grounded_noise`,
+//! `hypothesis_noise`, `hypothesis_share` (the two absolute signals' CPC).
+//! Not fitted, and predicted: the reference-relative signals' CPC/WUR and
+//! everything CGPI does.
 
 use cgpi_core::{Candidate, Evidence, K};
 use serde::Serialize;

@@ -18,8 +18,8 @@
 //! `misread`; Tent's change mostly on the backbone's `confidence` (seen
 //! worlds have no STOP bias, so the frozen seen figures do not move with
 //! it); the unseen SR/SPL on `shift`, `stop_bias` and `unseen_misread`; the grounded
-//! evidence's CPC on `grounded_noise` (the common-mode `nuisance` is tied to
-//! it by premise); the absolute hypothesis's CPC on `hypothesis_noise` and
+//! evidence's CPC mostly on `grounded_noise` (the common-mode `nuisance` is tied to
+//! it by premise); the absolute hypothesis's CPC mostly on `hypothesis_noise` and
 //! `hypothesis_share`. Each
 //! stage is a small grid, scored by the squared distance to its targets in
 //! target-tolerance units, summed over every tuning source.
