@@ -145,10 +145,14 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             probs: Vec::new(),
             drift: canonical(ev.drift),
         };
-        for (&z, &lp) in ev.logits().iter().zip(ev.log_pit()) {
+        let mut probs = [0.0f32; N];
+        for (p, &lp) in probs.iter_mut().zip(ev.log_pit()) {
+            *p = crate::math::exp(lp);
+        }
+        for (&z, &p) in ev.logits().iter().zip(&probs) {
             // Cannot fail: at most N candidates were validated.
             let _ = scores.logits.push(canonical(z));
-            let _ = scores.probs.push(canonical(crate::math::exp(lp)));
+            let _ = scores.probs.push(canonical(p));
         }
         Ok(scores)
     }

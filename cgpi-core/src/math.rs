@@ -36,6 +36,7 @@ const EXP_P1: f32 = f32::from_bits(0x3e2a_aa8f);
 const EXP_P2: f32 = f32::from_bits(0xbb35_5215);
 
 /// `e^x`.
+#[inline]
 pub fn exp(x: f32) -> f32 {
     let bits = x.to_bits();
     let negative = bits >> 31 != 0;

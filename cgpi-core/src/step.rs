@@ -175,8 +175,10 @@ impl fmt::Display for ObserveError {
 
 impl core::error::Error for ObserveError {}
 
+/// Every number finite. Without short-circuit (`&`, not `all`): a
+/// branch-free loop the compiler vectorises; inputs are short.
 fn all_finite(xs: &[f32]) -> bool {
-    xs.iter().all(|x| x.is_finite())
+    xs.iter().fold(true, |ok, x| ok & x.is_finite())
 }
 
 /// Checks a step against `method.md` §1: `1 <= n <= N`, at most one STOP,
