@@ -187,8 +187,10 @@ fn phase_serve() {
     let boot = stack::high_water();
     stack::paint();
     let ticks = serve(service, client);
+    let steps = stack::high_water();
     let digest = service.adapter().digest();
-    let moved = state_round_trip(service, client);
+    let mut phases = [0usize; 2];
+    let moved = state_round_trip(service, client, &mut phases);
     if service.adapter().digest() != digest {
         board::fatal(15);
     }
@@ -196,10 +198,14 @@ fn phase_serve() {
         "bench serve firmware: GetState/PutState round trip of {moved} bytes kept the digest\n"
     ));
     board::log(format_args!(
+        "bench serve firmware: stack high-water by phase: steps {steps}, GetState {}, PutState {} bytes\n",
+        phases[0], phases[1]
+    ));
+    board::log(format_args!(
         "bench serve firmware: {} instructions for the whole stream, stack high-water {} bytes at boot, {} bytes serving (of {}), digest {:016x}\n",
         ticks * INSTRUCTIONS_PER_TICK,
         boot,
-        stack::high_water(),
+        steps.max(phases[0]).max(phases[1]),
         stack::capacity(),
         service.adapter().digest()
     ));
@@ -207,7 +213,13 @@ fn phase_serve() {
 
 /// Downloads the state in `GetState` chunks and uploads it again with
 /// `PutState` (the import path is the deepest on the stack).
-fn state_round_trip(service: &mut FirmwareService, client: &mut Client) -> usize {
+/// `phases` gets the stack high-water of the `GetState` and of the
+/// `PutState` half (the stack is painted again before each).
+fn state_round_trip(
+    service: &mut FirmwareService,
+    client: &mut Client,
+    phases: &mut [usize; 2],
+) -> usize {
     use cgpi_core::wire::{frame, Response, ResponseBody, STATE_CHUNK};
     use cgpi_fw::profile::STATE;
     let Some(blob) = cortex_m::singleton!(: [u8; STATE] = [0; STATE]) else {
@@ -244,6 +256,7 @@ fn state_round_trip(service: &mut FirmwareService, client: &mut Client) -> usize
     };
     let mut len = 0usize;
     let mut total = usize::MAX;
+    stack::paint();
     while len < total {
         call(
             service,
@@ -262,6 +275,8 @@ fn state_round_trip(service: &mut FirmwareService, client: &mut Client) -> usize
             },
         );
     }
+    phases[0] = stack::high_water();
+    stack::paint();
     let mut offset = 0;
     while offset < len {
         let end = (offset + STATE_CHUNK).min(len);
@@ -283,6 +298,7 @@ fn state_round_trip(service: &mut FirmwareService, client: &mut Client) -> usize
         );
         offset = end;
     }
+    phases[1] = stack::high_water();
     len
 }
 
