@@ -25,10 +25,11 @@ use serde::{Deserialize, Serialize};
 
 use heapless::Vec;
 
-use crate::adapter::{Adapter, RetainedState};
+use crate::adapter::Adapter;
 use crate::config::{Config, ConfigError};
 use crate::memory::{MemoryEntry, VerificationMemory};
 use crate::report::Counters;
+use crate::reranker::Params;
 use crate::step::{validate_step, Candidate, K};
 
 /// First bytes of every state blob.
@@ -215,13 +216,21 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         self.apply_state(bytes)
     }
 
-    /// Every check of an import, keeping at most one part of the blob at a time.
+    /// Every check of an import, keeping at most one part of the blob at a
+    /// time: each part is decoded in its own (not inlined) function, so the
+    /// stack holds one part's frame, never all of them at once.
+    #[inline(never)]
     fn check_state(bytes: &[u8]) -> Result<(), StateError> {
         let rest = Self::check_header(bytes)?;
         let (config, rest) = take::<Config>(rest)?;
         config.validate(M).map_err(StateError::InvalidConfig)?;
-        let (retained, rest) = take::<RetainedState<F, H>>(rest)?;
-        if !(retained.params.is_finite() && retained.optimizer.is_finite()) {
+        // `RetainedState` is `(params, (step, m, v))`: three parameter sets,
+        // checked one by one (the same bytes, the same errors).
+        let (params_finite, rest) = check_params::<F, H>(rest)?;
+        let (_step, rest) = take::<u32>(rest)?;
+        let (m_finite, rest) = check_params::<F, H>(rest)?;
+        let (v_finite, rest) = check_params::<F, H>(rest)?;
+        if !(params_finite && m_finite && v_finite) {
             return Err(StateError::Corrupt(StatePart::Retained));
         }
         let (len, mut rest) = take::<u32>(rest)?;
@@ -230,20 +239,13 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             return Err(StateError::Corrupt(StatePart::Memory));
         }
         for _ in 0..len {
-            let (entry, r) = take::<MemoryEntry<N, F>>(rest)?;
-            if !entry.is_well_formed() {
-                return Err(StateError::Corrupt(StatePart::Memory));
-            }
-            rest = r;
+            rest = check_entry::<N, F>(rest)?;
         }
         let (oldest, rest) = take::<u16>(rest)?;
         if !VerificationMemory::<N, F, M>::ring_well_formed(len, oldest) {
             return Err(StateError::Corrupt(StatePart::Memory));
         }
-        let (pending, rest) = take::<Option<Vec<Candidate<F>, N>>>(rest)?;
-        if let Some(p) = pending.as_deref() {
-            validate_step::<N, F>(p).map_err(|_| StateError::Corrupt(StatePart::Pending))?;
-        }
+        let rest = check_pending::<N, F>(rest)?;
         let (_counters, rest) = take::<Counters>(rest)?;
         if !rest.is_empty() {
             return Err(StateError::TrailingBytes);
@@ -280,29 +282,78 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
     /// part (the field order of the `Adapter` serde derive), then refreshes
     /// the memory's cached terms of `J(phi_t)`. The bytes decoded once
     /// already, so no step here can fail; the errors are for the type system.
+    #[inline(never)]
     fn apply_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
         let rest = Self::check_header(bytes)?;
         let (config, rest) = take::<Config>(rest)?;
         self.config = config;
-        let (retained, rest) = take::<RetainedState<F, H>>(rest)?;
-        self.retained = retained;
+        let retained = &mut self.retained;
+        let rest = take_into(&mut retained.params, rest)?;
+        let (step, rest) = take::<u32>(rest)?;
+        retained.optimizer.step = step;
+        let rest = take_into(&mut retained.optimizer.m, rest)?;
+        let rest = take_into(&mut retained.optimizer.v, rest)?;
         let (len, mut rest) = take::<u32>(rest)?;
         self.memory.restore_begin();
         for _ in 0..len {
-            let (entry, r) = take::<MemoryEntry<N, F>>(rest)?;
-            self.memory.restore_entry(entry);
-            rest = r;
+            rest = restore_entry(&mut self.memory, rest)?;
         }
         let (oldest, rest) = take::<u16>(rest)?;
         self.memory.restore_end(oldest);
-        let (pending, rest) = take::<Option<Vec<Candidate<F>, N>>>(rest)?;
-        self.pending = pending;
+        let rest = take_into(&mut self.pending, rest)?;
         let (counters, _) = take::<Counters>(rest)?;
         self.counters = counters;
         self.memory
             .refresh_terms(&self.retained.params, self.config.alpha);
         Ok(())
     }
+}
+
+/// Decodes one parameter set; whether all of it is finite.
+#[inline(never)]
+fn check_params<const F: usize, const H: usize>(bytes: &[u8]) -> Result<(bool, &[u8]), StateError> {
+    let (params, rest) = take::<Params<F, H>>(bytes)?;
+    Ok((params.is_finite(), rest))
+}
+
+/// Decodes and checks one memory entry.
+#[inline(never)]
+fn check_entry<const N: usize, const F: usize>(bytes: &[u8]) -> Result<&[u8], StateError> {
+    let (entry, rest) = take::<MemoryEntry<N, F>>(bytes)?;
+    if entry.is_well_formed() {
+        Ok(rest)
+    } else {
+        Err(StateError::Corrupt(StatePart::Memory))
+    }
+}
+
+/// Decodes and checks the pending decision.
+#[inline(never)]
+fn check_pending<const N: usize, const F: usize>(bytes: &[u8]) -> Result<&[u8], StateError> {
+    let (pending, rest) = take::<Option<Vec<Candidate<F>, N>>>(bytes)?;
+    if let Some(p) = pending.as_deref() {
+        validate_step::<N, F>(p).map_err(|_| StateError::Corrupt(StatePart::Pending))?;
+    }
+    Ok(rest)
+}
+
+/// Decodes one entry (checked already) onto the end of the memory.
+#[inline(never)]
+fn restore_entry<'a, const N: usize, const F: usize, const M: usize>(
+    memory: &mut VerificationMemory<N, F, M>,
+    bytes: &'a [u8],
+) -> Result<&'a [u8], StateError> {
+    let (entry, rest) = take::<MemoryEntry<N, F>>(bytes)?;
+    memory.restore_entry(entry);
+    Ok(rest)
+}
+
+/// Decodes a part (checked already) over `dst`.
+#[inline(never)]
+fn take_into<'a, T: Deserialize<'a>>(dst: &mut T, bytes: &'a [u8]) -> Result<&'a [u8], StateError> {
+    let (value, rest) = take::<T>(bytes)?;
+    *dst = value;
+    Ok(rest)
 }
 
 fn take<'a, T: Deserialize<'a>>(bytes: &'a [u8]) -> Result<(T, &'a [u8]), StateError> {

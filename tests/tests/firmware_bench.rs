@@ -29,8 +29,8 @@ mod budget {
     /// Firmware RAM: static (.data + .bss + .uninit of cgpi-fw) + the
     /// painted stack high-water of the same image after boot and serving
     /// (session, steps, Stats, GetState, PutState, refused input), read
-    /// through the QEMU monitor. Target 32 768.
-    pub const FIRMWARE_RAM: u64 = 33_704; // measured 23 252 + 10 452
+    /// through the QEMU monitor. Target (met) 32 768.
+    pub const FIRMWARE_RAM: u64 = 32_768; // measured 23 252 + 6 492 = 29 744
 }
 
 /// Same constants as `cgpi-fw/src/bin/bench.rs`.

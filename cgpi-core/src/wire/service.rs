@@ -313,7 +313,7 @@ impl<
                 if tag == Some(RequestBody::<N, F>::HELLO_TAG) {
                     self.cached_seq = None;
                     let response = match frame::decode::<Request<N, F>>(body) {
-                        Ok(req) => self.dispatch(req.body),
+                        Ok(req) => self.dispatch(&req.body),
                         Err(_) => ResponseBody::Error(WireError::Handler(HandlerError::Decode)),
                     };
                     return self.reply_uncached(Some(seq), response);
@@ -333,7 +333,7 @@ impl<
                     return Reply::Repeat;
                 }
                 let response = match frame::decode::<Request<N, F>>(body) {
-                    Ok(req) => self.dispatch(req.body),
+                    Ok(req) => self.dispatch(&req.body),
                     Err(_) => match tag {
                         Some(t) if t >= RequestBody::<N, F>::VARIANTS => {
                             ResponseBody::Error(WireError::Handler(HandlerError::UnknownMessage {
@@ -387,18 +387,23 @@ impl<
         }
     }
 
-    fn dispatch(&mut self, body: RequestBody<N, F>) -> ResponseBody<N> {
+    /// Answers a decoded request. The request stays where it was decoded
+    /// (borrowed, not moved), and every request with large locals (`Decide`,
+    /// `Observe`, `GetState`, `PutState`) is handled in its own function, so
+    /// that the stack holds only the frames of the request being served
+    /// (issue 8: the serving stack is part of the firmware's RAM budget).
+    fn dispatch(&mut self, body: &RequestBody<N, F>) -> ResponseBody<N> {
         let handler_error = |e| ResponseBody::Error(WireError::Handler(e));
         match body {
-            RequestBody::Hello { protocol } if protocol == PROTOCOL_VERSION => {
+            RequestBody::Hello { protocol } if *protocol == PROTOCOL_VERSION => {
                 self.session = true;
                 ResponseBody::Info(self.info())
             }
             RequestBody::Hello { protocol } => handler_error(HandlerError::UnsupportedProtocol {
                 device: PROTOCOL_VERSION,
-                host: protocol,
+                host: *protocol,
             }),
-            RequestBody::Configure(config) => self.fresh(config),
+            RequestBody::Configure(config) => self.fresh(*config),
             RequestBody::Reset => {
                 let config = *self.adapter.config();
                 self.fresh(config)
@@ -407,25 +412,37 @@ impl<
                 self.adapter.begin_episode();
                 ResponseBody::Ack
             }
-            RequestBody::Decide(candidates) => match self.adapter.decide(&candidates) {
-                Ok(scores) => ResponseBody::Scores(scores),
-                Err(e) => handler_error(HandlerError::Decide(e)),
-            },
-            RequestBody::Observe(outcome) => match self.adapter.observe(&outcome) {
-                Ok(report) => ResponseBody::Update(report),
-                Err(ObserveError::NoPendingDecision) => handler_error(HandlerError::WrongPhase),
-                Err(e) => handler_error(HandlerError::Observe(e)),
-            },
-            RequestBody::GetState { offset } => self.get_state(offset),
+            RequestBody::Decide(candidates) => self.decide(candidates),
+            RequestBody::Observe(outcome) => self.observe(outcome),
+            RequestBody::GetState { offset } => self.get_state(*offset),
             RequestBody::PutState {
                 offset,
                 total,
                 chunk,
-            } => self.put_state(offset, total, &chunk),
+            } => self.put_state(*offset, *total, chunk),
             RequestBody::Stats => ResponseBody::Stats(self.stats()),
         }
     }
 
+    #[inline(never)]
+    fn decide(&mut self, candidates: &[crate::step::Candidate<F>]) -> ResponseBody<N> {
+        match self.adapter.decide(candidates) {
+            Ok(scores) => ResponseBody::Scores(scores),
+            Err(e) => ResponseBody::Error(WireError::Handler(HandlerError::Decide(e))),
+        }
+    }
+
+    #[inline(never)]
+    fn observe(&mut self, outcome: &crate::step::Outcome) -> ResponseBody<N> {
+        let handler_error = |e| ResponseBody::Error(WireError::Handler(e));
+        match self.adapter.observe(outcome) {
+            Ok(report) => ResponseBody::Update(report),
+            Err(ObserveError::NoPendingDecision) => handler_error(HandlerError::WrongPhase),
+            Err(e) => handler_error(HandlerError::Observe(e)),
+        }
+    }
+
+    #[inline(never)]
     fn get_state(&self, offset: u32) -> ResponseBody<N> {
         let total = self.adapter.state_len() as u32;
         if offset > total {
@@ -451,6 +468,7 @@ impl<
         }
     }
 
+    #[inline(never)]
     fn put_state(&mut self, offset: u32, total: u32, chunk: &[u8]) -> ResponseBody<N> {
         let transfer = |e| ResponseBody::Error(WireError::Handler(HandlerError::Transfer(e)));
         if total as usize > S {
