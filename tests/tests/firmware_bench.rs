@@ -1,7 +1,9 @@
 //! The on-device benchmark under QEMU (`-icount shift=0`): the Cortex-M4F
 //! must end the synthetic stream in exactly the state the host reaches, for
 //! the firmware and the reference profiles, having exercised every
-//! rollback reason.
+//! rollback reason. And the RAM of the serving firmware on both boards:
+//! the real `cgpi-fw` images, served over their UART, their painted stack
+//! read back through the QEMU monitor.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::os::unix::net::UnixStream;
@@ -12,6 +14,7 @@ use std::time::{Duration, Instant};
 use cgpi_core::wire::{frame, HandlerError, Request, RequestBody, ResponseBody, WireError};
 use cgpi_core::{Adapter, Candidate};
 use cgpi_host::link::{Link, LinkError as HostError, LinkOptions, SerialTransport};
+use cgpi_tests::board::Board;
 use cgpi_tests::stream::{lively_config, Stream};
 
 /// Budgets (issue 8), in deterministic units: instructions under QEMU
@@ -29,8 +32,10 @@ mod budget {
     /// Firmware RAM: static (.data + .bss + .uninit of cgpi-fw) + the
     /// painted stack high-water of the same image after boot and serving
     /// (session, steps, Stats, GetState, PutState, refused input), read
-    /// through the QEMU monitor. Target (met) 32 768.
-    pub const FIRMWARE_RAM: u64 = 32_768; // measured 23 252 + 6 492 = 29 744
+    /// through the QEMU monitor, on both boards. Target (met) 32 768.
+    /// Measured: QEMU board 23 252 + 6 492 = 29 744; Nucleo-F446RE (1 KiB
+    /// receive ring) 24 292 + 6 508 = 30 800.
+    pub const FIRMWARE_RAM: u64 = 32_768;
 }
 
 /// Same constants as `cgpi-fw/src/bin/bench.rs`.
@@ -200,29 +205,27 @@ impl Drop for Machine {
 }
 
 impl Machine {
-    fn boot(elf: &Path) -> Machine {
-        let monitor =
-            std::env::temp_dir().join(format!("cgpi-ram-monitor-{}.sock", std::process::id()));
+    fn boot(board: &Board) -> Machine {
+        let monitor = std::env::temp_dir().join(format!(
+            "cgpi-ram-monitor-{}-{}.sock",
+            std::process::id(),
+            board.name
+        ));
         let _ = std::fs::remove_file(&monitor);
-        let mut child = Command::new("qemu-system-arm")
-            .args([
-                "-machine",
-                "mps2-an386",
-                "-cpu",
-                "cortex-m4",
-                "-display",
-                "none",
-            ])
+        let mut qemu = Command::new("qemu-system-arm");
+        qemu.args(["-machine", board.machine, "-display", "none"]);
+        if let Some(cpu) = board.cpu {
+            qemu.args(["-cpu", cpu]);
+        }
+        if board.semihosting {
+            qemu.args(["-semihosting-config", "enable=on,target=native"]);
+        }
+        let mut child = qemu
             .arg("-monitor")
             .arg(format!("unix:{},server,nowait", monitor.display()))
-            .args([
-                "-serial",
-                "pty",
-                "-semihosting-config",
-                "enable=on,target=native",
-            ])
+            .args(board.serial)
             .arg("-kernel")
-            .arg(elf)
+            .arg(&board.elf)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
@@ -249,7 +252,7 @@ impl Machine {
 
     /// `len` bytes of the guest's physical memory at `addr` (monitor `pmemsave`).
     fn memory(&self, addr: u64, len: u64) -> Vec<u8> {
-        let file = std::env::temp_dir().join(format!("cgpi-ram-dump-{}.bin", std::process::id()));
+        let file = self.monitor.with_extension("bin");
         let _ = std::fs::remove_file(&file);
         let deadline = Instant::now() + Duration::from_secs(10);
         let mut sock = loop {
@@ -282,20 +285,19 @@ impl Machine {
 /// `cgpi_fw::stack`'s paint pattern.
 const PAINT: u32 = 0x5A5A_A5A5;
 
-/// The RAM the serving firmware itself uses: the real `cgpi-fw` image (not
-/// the benchmark, whose code is inlined differently and whose own frames
-/// would count), driven over its UART through every request type of the
-/// serving path (session, configuration, the 400-step stream, `Stats`,
-/// `GetState`, `PutState`, a refused blob, malformed frames), then its
-/// painted stack read back through the QEMU monitor. Static RAM comes from
-/// `size`. Budget: issue 8's 32 KiB.
-#[test]
-fn the_serving_firmware_fits_its_ram_budget() {
-    let elf = cgpi_tests::firmware("cgpi-fw");
-    let statics = static_ram(&elf);
-    let bottom = symbol(&elf, "__sheap");
-    let top = symbol(&elf, "_stack_start");
-    let machine = Machine::boot(&elf);
+/// The RAM the serving firmware itself uses: the real `cgpi-fw` image of
+/// `board` (not the benchmark, whose code is inlined differently and whose
+/// own frames would count), driven over its UART through every request type
+/// of the serving path (session, configuration, the 400-step stream,
+/// `Stats`, `GetState`, `PutState`, a refused blob, malformed frames), then
+/// its painted stack read back through the QEMU monitor. Static RAM
+/// (`.data + .bss + .uninit`) comes from `size`. Returns `(static, stack)`.
+fn serving_ram(board: &Board) -> (u64, u64) {
+    let elf = &board.elf;
+    let statics = static_ram(elf);
+    let bottom = symbol(elf, "__sheap");
+    let top = symbol(elf, "_stack_start");
+    let machine = Machine::boot(board);
     let transport = SerialTransport::open(&machine.pty, 115_200).expect("open the pty");
     let options = LinkOptions {
         timeout: Duration::from_millis(1500),
@@ -368,14 +370,33 @@ fn the_serving_firmware_fits_its_ram_budget() {
         .take_while(|w| u32::from_le_bytes([w[0], w[1], w[2], w[3]]) == PAINT)
         .count() as u64;
     assert!(untouched > 0, "the stack is not painted");
-    let stack = top - bottom - 4 * untouched;
+    (statics, top - bottom - 4 * untouched)
+}
+
+fn check_ram(board: Board) {
+    let name = board.name;
+    let (statics, stack) = serving_ram(&board);
     let ram = statics + stack;
     println!(
-        "serving firmware (cgpi-fw, mps2-an386): RAM {statics} static + {stack} stack high-water = {ram} bytes (<= {})",
+        "serving firmware (cgpi-fw on {name}): RAM {statics} static + {stack} stack high-water = {ram} bytes (<= {})",
         budget::FIRMWARE_RAM
     );
     assert!(
         ram <= budget::FIRMWARE_RAM,
-        "firmware RAM {statics} static + {stack} stack = {ram} bytes"
+        "firmware RAM on {name}: {statics} static + {stack} stack = {ram} bytes"
     );
+}
+
+/// Budget: issue 8's 32 KiB, on the QEMU board's image...
+#[test]
+fn the_serving_firmware_fits_its_ram_budget() {
+    check_ram(Board::mps2_an386(cgpi_tests::firmware("cgpi-fw")));
+}
+
+/// ... and on the Nucleo-F446RE image (with its 1 KiB receive ring), run on
+/// QEMU's netduinoplus2.
+#[test]
+fn the_nucleo_firmware_fits_its_ram_budget() {
+    let elf = cgpi_tests::board::find_nucleo_firmware().unwrap_or_else(|e| panic!("{e}"));
+    check_ram(Board::netduinoplus2(elf));
 }
