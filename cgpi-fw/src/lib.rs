@@ -33,6 +33,22 @@ pub mod stream;
 pub const FIRMWARE_VERSION: [u16; 3] = [0, 1, 0];
 
 /// Dimensions and buffer sizes of the served adapter.
+///
+/// Only the firmware profile is served. The reference profile (16/16/16/64)
+/// does not fit the Nucleo-F446RE's 120 KiB budget with an atomic
+/// `PutState`, measured by building this crate with the reference
+/// dimensions for the QEMU board and serving it the 400-step stream,
+/// `GetState` and `PutState` (issue 8): `.bss` 152 600 B (adapter 75 984 B,
+/// `PutState` staging 75 049 B, receive/response buffers) + `.uninit` 12 B
+/// + serving stack 21 936 B (the frame of `observe` alone 16 384 B) = 174 548 B, 175 588
+/// B with the Nucleo's receive ring, against 122 880 B. Without the staging
+/// buffer it would be about 100 500 B. A blob that fails validation must
+/// leave the running adapter bit-identical, so the new state has to be held
+/// somewhere until its last byte is checked: dropping the staging buffer
+/// needs a protocol change (a validate pass, then a commit pass of the same
+/// chunks checked against the first pass's per-chunk CRCs, with a device
+/// phase for an interrupted commit) or staging in flash (which QEMU's
+/// netduinoplus2 does not emulate: its flash interface is unimplemented).
 pub mod profile {
     use cgpi_core::wire::{request_frame_len, response_frame_len, state_blob_len, DeviceService};
     use cgpi_core::Adapter;
