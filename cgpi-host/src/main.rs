@@ -15,6 +15,7 @@ use cgpi_host::config_file::FileConfig;
 use cgpi_host::engine::Engine;
 use cgpi_host::json::{unhex, JsonHeader, JsonStep};
 use cgpi_host::link::{Link, LinkOptions, SerialTransport};
+use cgpi_host::qemu::{Board, Qemu};
 use cgpi_host::replay::replay;
 use cgpi_host::sim_commands as commands;
 use cgpi_host::steplog::{LogHeader, LogWriter, StepLog};
@@ -404,7 +405,7 @@ fn replay_on_device(args: &ReplayArgs, log: &StepLog) -> Result<()> {
             Some(p) => p.clone(),
             None => cgpi_host::qemu::find_firmware("cgpi-fw").map_err(|e| Failure(2, e))?,
         };
-        let q = cgpi_host::qemu::Qemu::try_boot_on_pty(&elf).map_err(|e| Failure(2, e))?;
+        let q = Qemu::boot(&Board::mps2_an386(elf), false).map_err(|e| Failure(2, e))?;
         let pty = q.pty.clone();
         _qemu = Some(q);
         pty

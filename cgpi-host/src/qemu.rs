@@ -1,15 +1,24 @@
-//! Running the firmware under QEMU: finding the images, booting one with its
-//! UART on a pty, running the benchmark to completion.
+//! Running the firmware under QEMU: the boards it is built for, finding
+//! their images, booting one with its protocol UART on a pty (and, on
+//! request, the QEMU monitor on a Unix socket for warm resets), running the
+//! benchmark to completion.
 //!
 //! Owns: QEMU processes (always killed when their handle drops, and waited
-//! for with a timeout). Must not touch: the method or the protocol.
+//! for with a timeout) and their command lines, one per [`Board`]. Must not
+//! touch: the method or the protocol.
+//!
+//! * `mps2-an386`: the QEMU-board firmware (`cgpi-fw`, UART0, semihosting).
+//! * `netduinoplus2` (STM32F405): the Nucleo-F446RE binary unchanged; its
+//!   USART2 is QEMU's second serial port (`-serial null -serial pty`).
 //!
 //! Every function here returns an error rather than panicking; the
 //! panicking conveniences for tests live in the `cgpi-tests` crate.
 
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Write};
+use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -42,18 +51,40 @@ pub fn find_firmware(bin: &str) -> Result<PathBuf, String> {
             .join("cgpi-fw/target/thumbv7em-none-eabihf/release")
             .join(bin),
     ];
-    let found: Vec<&PathBuf> = candidates.iter().filter(|p| p.exists()).collect();
-    match found.as_slice() {
-        [] => Err(format!(
+    // When both toolchains built one, the newer.
+    candidates
+        .iter()
+        .filter(|p| p.exists())
+        .max_by_key(|p| p.metadata().and_then(|m| m.modified()).ok())
+        .cloned()
+        .ok_or_else(|| format!(
             "firmware image `{bin}` not found (looked at {:?}).\nBuild it first: .ci/fw-build.sh fw --release\n(the README's test command, bash .ci/test.sh, does this)",
             candidates
-        )),
-        // Both toolchains built one: take the newer.
-        many => Ok(many
-            .iter()
-            .max_by_key(|p| p.metadata().and_then(|m| m.modified()).ok())
-            .map(|p| (*p).clone())
-            .unwrap_or_else(|| many[0].clone())),
+        ))
+}
+
+/// The Nucleo-F446RE firmware image: `CGPI_FW_NUCLEO`, or `cgpi-fw-nucleo`
+/// next to the QEMU-board image (where `.ci/test.sh` copies it).
+pub fn find_nucleo_firmware() -> Result<PathBuf, String> {
+    if let Ok(p) = std::env::var("CGPI_FW_NUCLEO") {
+        let p = PathBuf::from(p);
+        return if p.exists() {
+            Ok(p)
+        } else {
+            Err(format!(
+                "CGPI_FW_NUCLEO names {}, which does not exist",
+                p.display()
+            ))
+        };
+    }
+    let p = find_firmware("cgpi-fw")?.with_file_name("cgpi-fw-nucleo");
+    if p.exists() {
+        Ok(p)
+    } else {
+        Err(format!(
+            "the Nucleo firmware {} is missing; build it with\n  .ci/fw-build.sh fw --release --no-default-features --features board-nucleo-f446re --bin cgpi-fw\nand copy target/.../release/cgpi-fw to that name (bash .ci/test.sh does this)",
+            p.display()
+        ))
     }
 }
 
@@ -73,22 +104,60 @@ pub fn qemu_available() -> Result<(), String> {
     }
 }
 
-fn qemu_command(elf: &Path) -> Command {
-    let mut c = Command::new("qemu-system-arm");
-    c.args([
-        "-machine",
-        "mps2-an386",
-        "-cpu",
-        "cortex-m4",
-        "-display",
-        "none",
-        "-monitor",
-        "none",
-    ])
-    .args(["-semihosting-config", "enable=on,target=native"])
-    .arg("-kernel")
-    .arg(elf);
-    c
+/// A QEMU machine and the firmware image it runs.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Board {
+    pub name: &'static str,
+    pub machine: &'static str,
+    /// `-cpu`, when the machine needs it.
+    pub cpu: Option<&'static str>,
+    /// Serial arguments: the protocol UART must be the only `pty`.
+    pub serial: &'static [&'static str],
+    /// The image prints through semihosting (the benchmark's results, its exit code).
+    pub semihosting: bool,
+    pub elf: PathBuf,
+}
+
+impl Board {
+    /// The QEMU-board firmware on `mps2-an386` (UART0).
+    pub fn mps2_an386(elf: PathBuf) -> Board {
+        Board {
+            name: "mps2-an386",
+            machine: "mps2-an386",
+            cpu: Some("cortex-m4"),
+            serial: &["-serial", "pty"],
+            semihosting: true,
+            elf,
+        }
+    }
+
+    /// The Nucleo-F446RE binary on `netduinoplus2` (USART2 = second serial).
+    pub fn netduinoplus2(elf: PathBuf) -> Board {
+        Board {
+            name: "netduinoplus2",
+            machine: "netduinoplus2",
+            cpu: None,
+            serial: &["-serial", "null", "-serial", "pty"],
+            semihosting: false,
+            elf,
+        }
+    }
+
+    /// `qemu-system-arm` for this board with the monitor on `monitor`
+    /// (`none`, or a chardev) and no serial port yet.
+    fn command(&self, monitor: &str) -> Command {
+        let mut c = Command::new("qemu-system-arm");
+        c.args(["-machine", self.machine]);
+        if let Some(cpu) = self.cpu {
+            c.args(["-cpu", cpu]);
+        }
+        c.args(["-display", "none", "-monitor", monitor]);
+        if self.semihosting {
+            c.args(["-semihosting-config", "enable=on,target=native"]);
+        }
+        c.arg("-kernel").arg(&self.elf);
+        c
+    }
 }
 
 fn forward(from: impl std::io::Read, to: mpsc::Sender<String>) {
@@ -102,65 +171,136 @@ fn forward(from: impl std::io::Read, to: mpsc::Sender<String>) {
 /// A QEMU process that is killed when dropped.
 pub struct Qemu {
     child: Child,
-    /// The pty QEMU connected UART0 to.
+    /// The monitor's Unix socket, when booted with one (removed on drop).
+    monitor: Option<PathBuf>,
+    /// The pty QEMU connected the protocol UART to.
     pub pty: String,
-    /// Lines QEMU and the firmware printed on stderr (semihosting).
+    /// Lines QEMU and the firmware printed (stdout, and semihosting on stderr).
     pub log: mpsc::Receiver<String>,
 }
 
+/// Distinguishes the monitor sockets of one process's boots.
+static BOOTS: AtomicU32 = AtomicU32::new(0);
+
 impl Qemu {
-    /// Boots `elf` with UART0 on a fresh pty (what `cgpi replay --qemu` calls).
-    pub fn try_boot_on_pty(elf: &Path) -> Result<Qemu, String> {
+    /// Boots `board` with its protocol UART on a fresh pty; with `monitor`,
+    /// the QEMU monitor listens on a Unix socket (for [`Qemu::system_reset`]).
+    /// What `cgpi replay --qemu` and the QEMU tests call.
+    pub fn boot(board: &Board, monitor: bool) -> Result<Qemu, String> {
         qemu_available()?;
-        let mut child = qemu_command(elf)
-            .args(["-serial", "pty"])
+        if !board.elf.exists() {
+            return Err(format!(
+                "firmware image {} does not exist",
+                board.elf.display()
+            ));
+        }
+        let socket = monitor.then(|| {
+            std::env::temp_dir().join(format!(
+                "cgpi-monitor-{}-{}-{}.sock",
+                std::process::id(),
+                board.name,
+                BOOTS.fetch_add(1, Ordering::Relaxed)
+            ))
+        });
+        let chardev = match &socket {
+            Some(p) => {
+                let _ = std::fs::remove_file(p);
+                format!("unix:{},server,nowait", p.display())
+            }
+            None => "none".into(),
+        };
+        let mut child = board
+            .command(&chardev)
+            .args(board.serial)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
-            .map_err(|e| format!("cannot start qemu-system-arm: {e}"))?;
+            .map_err(|e| format!("cannot start qemu-system-arm: {e} (.ci/setup.sh installs it)"))?;
         // QEMU announces the pty on stdout; the firmware logs on stderr.
         let (tx, rx) = mpsc::channel();
         let (Some(stdout), Some(stderr)) = (child.stdout.take(), child.stderr.take()) else {
+            let _ = child.kill();
+            let _ = child.wait();
             return Err("QEMU's output is not piped".into());
         };
         let tx2 = tx.clone();
         std::thread::spawn(move || forward(stdout, tx));
         std::thread::spawn(move || forward(stderr, tx2));
+        // From here on, dropping `qemu` kills the process.
+        let mut qemu = Qemu {
+            child,
+            monitor: socket,
+            pty: String::new(),
+            log: rx,
+        };
         let deadline = Instant::now() + Duration::from_secs(20);
         let mut seen = Vec::new();
-        let pty = loop {
+        loop {
             let left = deadline.saturating_duration_since(Instant::now());
-            match rx.recv_timeout(left) {
+            match qemu.log.recv_timeout(left) {
                 Ok(line) => {
                     if let Some(i) = line.find("/dev/pts/") {
                         let rest = &line[i..];
                         let end = rest.find(|c: char| c.is_whitespace()).unwrap_or(rest.len());
-                        break rest[..end].to_string();
+                        qemu.pty = rest[..end].to_string();
+                        return Ok(qemu);
                     }
                     seen.push(line);
                 }
                 Err(e) => {
-                    let _ = child.kill();
-                    let status = child.wait().ok();
+                    let _ = qemu.child.kill();
+                    let status = qemu.child.wait().ok();
                     return Err(format!(
-                        "QEMU did not report its pty ({e:?}); exit status {status:?}; it printed:\n{}\n(is {} a QEMU-board build? .ci/fw-build.sh fw --release)",
+                        "QEMU ({}) did not report its pty ({e:?}); exit status {status:?}; it printed:\n{}\n(is {} a build for {}? .ci/fw-build.sh fw --release)",
+                        board.machine,
                         seen.join("\n"),
-                        elf.display()
+                        board.elf.display(),
+                        board.name
                     ));
                 }
             }
-        };
-        Ok(Qemu {
-            child,
-            pty,
-            log: rx,
-        })
+        }
     }
 
     /// True while the process runs.
     pub fn running(&mut self) -> bool {
         matches!(self.child.try_wait(), Ok(None))
+    }
+
+    /// A warm reset: `system_reset` on the QEMU monitor (RAM is kept, the
+    /// CPU restarts at the reset vector). Needs a boot with the monitor.
+    pub fn system_reset(&mut self) -> Result<(), String> {
+        let Some(path) = &self.monitor else {
+            return Err("this QEMU was booted without a monitor".into());
+        };
+        let deadline = Instant::now() + Duration::from_secs(5);
+        let mut sock = loop {
+            match UnixStream::connect(path) {
+                Ok(s) => break s,
+                Err(e) if Instant::now() > deadline => {
+                    return Err(format!("monitor {}: {e}", path.display()))
+                }
+                Err(_) => std::thread::sleep(Duration::from_millis(20)),
+            }
+        };
+        sock.write_all(b"system_reset\n")
+            .map_err(|e| format!("monitor: {e}"))?;
+        // The monitor prints a prompt on connecting and another once it has
+        // run the command.
+        sock.set_read_timeout(Some(Duration::from_secs(5)))
+            .map_err(|e| format!("monitor: {e}"))?;
+        let mut r = BufReader::new(sock);
+        let mut line = String::new();
+        let mut prompts = 0;
+        while prompts < 2 {
+            line.clear();
+            match r.read_line(&mut line) {
+                Ok(0) | Err(_) => break,
+                Ok(_) => prompts += line.matches("(qemu)").count(),
+            }
+        }
+        Ok(())
     }
 }
 
@@ -168,14 +308,19 @@ impl Drop for Qemu {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+        if let Some(p) = &self.monitor {
+            let _ = std::fs::remove_file(p);
+        }
     }
 }
 
-/// Runs `elf` to completion under `-icount shift=0` (deterministic), with a
-/// timeout; returns the exit code and everything printed on stderr.
+/// Runs `elf` on `mps2-an386` to completion under `-icount shift=0`
+/// (deterministic), with a timeout; returns the exit code and everything
+/// printed on stderr (semihosting) and stdout.
 pub fn try_run_to_exit(elf: &Path, timeout: Duration) -> Result<(i32, String), String> {
     qemu_available()?;
-    let mut child = qemu_command(elf)
+    let mut child = Board::mps2_an386(elf.to_path_buf())
+        .command("none")
         .args(["-serial", "null", "-icount", "shift=0"])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())

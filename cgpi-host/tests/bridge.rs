@@ -771,8 +771,11 @@ fn require_subcommand() {
 #[test]
 fn the_binary_bridges_to_the_firmware_under_qemu() {
     require_subcommand();
-    let qemu = cgpi_host::qemu::Qemu::try_boot_on_pty(
-        &cgpi_host::qemu::find_firmware("cgpi-fw").unwrap_or_else(|e| panic!("{e}")),
+    let qemu = cgpi_host::qemu::Qemu::boot(
+        &cgpi_host::qemu::Board::mps2_an386(
+            cgpi_host::qemu::find_firmware("cgpi-fw").unwrap_or_else(|e| panic!("{e}")),
+        ),
+        false,
     )
     .unwrap_or_else(|e| panic!("{e}"));
     let log_path = tmp("qemu.log");

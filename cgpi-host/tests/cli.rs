@@ -286,8 +286,11 @@ fn what_if_replays_use_the_file_and_bad_files_name_the_field() {
 #[test]
 fn logs_cross_between_the_firmware_and_the_host() {
     // Recorded on the firmware (QEMU, over the pty): replays identically in process.
-    let qemu = cgpi_host::qemu::Qemu::try_boot_on_pty(
-        &cgpi_host::qemu::find_firmware("cgpi-fw").unwrap_or_else(|e| panic!("{e}")),
+    let qemu = cgpi_host::qemu::Qemu::boot(
+        &cgpi_host::qemu::Board::mps2_an386(
+            cgpi_host::qemu::find_firmware("cgpi-fw").unwrap_or_else(|e| panic!("{e}")),
+        ),
+        false,
     )
     .unwrap_or_else(|e| panic!("{e}"));
     let options = LinkOptions {

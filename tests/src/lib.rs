@@ -1,9 +1,10 @@
 //! Support for the cross-crate integration tests in `tests/tests/`: the
 //! QEMU helpers of `cgpi-host` (re-exported) with panicking conveniences
-//! ([`firmware`], [`boot_on_pty`], [`run_to_exit`]), the deterministic step stream
-//! the on-device benchmark uses ([`stream`], one copy for every test), a
-//! faulty line with rebooting devices ([`faults`]) and both QEMU boards as
-//! resettable devices ([`board`]).
+//! ([`firmware`], [`mps2_an386`], [`netduinoplus2`], [`boot`],
+//! [`run_to_exit`]), the `cgpi` binary ([`cgpi_bin`]), the deterministic
+//! step stream the on-device benchmark uses ([`stream`], one copy for every
+//! test), a faulty line with rebooting devices ([`faults`]) and both QEMU
+//! boards as resettable devices ([`board`]).
 
 pub mod board;
 pub mod faults;
@@ -20,9 +21,20 @@ pub fn firmware(bin: &str) -> PathBuf {
     find_firmware(bin).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// [`Qemu::try_boot_on_pty`], panicking on failure.
-pub fn boot_on_pty(elf: &Path) -> Qemu {
-    Qemu::try_boot_on_pty(elf).unwrap_or_else(|e| panic!("{e}"))
+/// The QEMU-board firmware on `mps2-an386` (panics when the image is missing).
+pub fn mps2_an386() -> Board {
+    Board::mps2_an386(firmware("cgpi-fw"))
+}
+
+/// The Nucleo-F446RE firmware on `netduinoplus2` (panics when the image is
+/// missing).
+pub fn netduinoplus2() -> Board {
+    Board::netduinoplus2(find_nucleo_firmware().unwrap_or_else(|e| panic!("{e}")))
+}
+
+/// [`Qemu::boot`] without the monitor, panicking on failure.
+pub fn boot(board: &Board) -> Qemu {
+    Qemu::boot(board, false).unwrap_or_else(|e| panic!("{}: {e}", board.name))
 }
 
 /// [`try_run_to_exit`], panicking on failure or timeout.

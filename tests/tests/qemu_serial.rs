@@ -1,6 +1,7 @@
-//! End to end over a real tty: the firmware under QEMU with UART0 on a pty,
-//! the host opening the pty with the `serialport` crate (the code path of a
-//! real `/dev/ttyACM0`). Every `Scores` and `Update` from the device must be
+//! End to end over a real tty, on both boards the firmware is built for
+//! (the QEMU-board image on `mps2-an386`, the Nucleo-F446RE image on
+//! `netduinoplus2`): the protocol UART on a pty, the host opening the pty
+//! with the `serialport` crate (the code path of a real `/dev/ttyACM0`). Every `Scores` and `Update` from the device must be
 //! bit-identical to the in-process core, and every malformed input must get
 //! its error response while the device keeps serving with its state intact.
 
@@ -15,6 +16,7 @@ use cgpi_core::{
 };
 use cgpi_host::link::{Link, LinkError as HostError, LinkOptions, SerialTransport};
 use cgpi_tests::stream::{lively_config, Stream};
+use cgpi_tests::Board;
 
 const N: usize = 8;
 const F: usize = 8;
@@ -55,8 +57,17 @@ fn encode<T: serde::Serialize>(msg: &T) -> Vec<u8> {
 }
 
 #[test]
-fn firmware_over_a_pty_matches_the_core_and_survives_bad_input() {
-    let qemu = cgpi_tests::boot_on_pty(&cgpi_tests::firmware("cgpi-fw"));
+fn mps2_an386_firmware_over_a_pty_matches_the_core_and_survives_bad_input() {
+    matches_the_core_and_survives_bad_input(&cgpi_tests::mps2_an386());
+}
+
+#[test]
+fn nucleo_firmware_on_netduinoplus2_matches_the_core_and_survives_bad_input() {
+    matches_the_core_and_survives_bad_input(&cgpi_tests::netduinoplus2());
+}
+
+fn matches_the_core_and_survives_bad_input(board: &Board) {
+    let qemu = cgpi_tests::boot(board);
     // Every request has a timeout, so a silent device fails the test rather than hanging it.
     let mut link = connect(&qemu);
     let info = *link.info().unwrap();

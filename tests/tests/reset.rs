@@ -20,9 +20,10 @@ use cgpi_host::engine::Recorder;
 use cgpi_host::json::JsonCandidate;
 use cgpi_host::link::{Link, LinkOptions, Transport};
 use cgpi_host::steplog::{LogCandidate, StepLog};
-use cgpi_tests::board::{find_nucleo_firmware, qemu_board_firmware, Board, Device};
+use cgpi_tests::board::Device;
 use cgpi_tests::faults::{Event, Faulty, Resettable, Rng, VirtualDevice};
 use cgpi_tests::stream::{lively_config, Stream};
+use cgpi_tests::Board;
 use serde_json::{json, Value};
 
 type Virtual = VirtualDevice<8, 8, 8, 32, { bridge::RX }, { bridge::TX }, { bridge::STATE }>;
@@ -297,16 +298,10 @@ fn on_qemu(board: Board, seed: u64) {
 
 #[test]
 fn mps2_an386_firmware_survives_resets_power_cuts_and_faults() {
-    on_qemu(
-        Board::mps2_an386(qemu_board_firmware().unwrap_or_else(|e| panic!("{e}"))),
-        0xA386,
-    );
+    on_qemu(cgpi_tests::mps2_an386(), 0xA386);
 }
 
 #[test]
 fn nucleo_firmware_on_netduinoplus2_survives_resets_power_cuts_and_faults() {
-    on_qemu(
-        Board::netduinoplus2(find_nucleo_firmware().unwrap_or_else(|e| panic!("{e}"))),
-        0xF446,
-    );
+    on_qemu(cgpi_tests::netduinoplus2(), 0xF446);
 }
