@@ -187,6 +187,11 @@ pub struct Link<T: Transport, const N: usize, const F: usize> {
     info: Option<Info>,
     /// Responses that arrived for no pending request (stale or to garbage).
     pub stray_frames: u64,
+    /// Requests sent again (same `seq`) after a damaged or unverifiable
+    /// answer, without waiting for the timeout.
+    pub early_resends: u64,
+    /// Attempts that waited the whole timeout (no answer at all).
+    pub timeouts: u64,
 }
 
 impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
@@ -199,6 +204,8 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
             reader: ResponseReader::default(),
             info: None,
             stray_frames: 0,
+            early_resends: 0,
+            timeouts: 0,
         }
     }
 
@@ -288,32 +295,48 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
         Err(LinkError::Timeout { seq, attempts })
     }
 
-    /// Reads until the response to `seq` arrives, a link error suggests our
-    /// frame was damaged (then `None`, to retry), or the timeout passes.
+    /// Reads until the response to `seq` arrives (`Some`), or a frame says
+    /// that the request or its answer may have been lost (`None`, to re-send
+    /// at once), or the timeout passes (`None`).
+    ///
+    /// Re-sending at once is safe: the retry carries the same `seq`, so a
+    /// device that did apply the request answers the repeat from its cache
+    /// (PROTOCOL.md, exactly-once) and the stale second answer is a stray
+    /// frame later. Two kinds of frame trigger it:
+    /// * an answer with `seq: None` (the device could not verify a frame:
+    ///   maybe ours);
+    /// * a frame that fails the CRC or does not decode here: an answer
+    ///   damaged on the line, maybe ours, whose `seq` cannot be trusted.
     fn wait_for(&mut self, seq: u32) -> Result<Option<ResponseBody<N>>, LinkError> {
         let deadline = Instant::now() + self.options.timeout;
         let mut buf = [0u8; 512];
         loop {
             let now = Instant::now();
             if now >= deadline {
+                self.timeouts += 1;
                 return Ok(None);
             }
             let n = self
                 .transport
                 .recv(&mut buf, (deadline - now).min(Duration::from_millis(50)))?;
+            let mut resend = false;
             for r in self.reader.feed::<N>(&buf[..n]) {
                 match r {
                     Ok(Response { seq: Some(s), body }) if s == seq => return Ok(Some(body)),
                     Ok(Response {
                         seq: None,
                         body: ResponseBody::Error(_),
-                    }) => {
-                        // The device could not read a frame: maybe ours. Retry.
+                    })
+                    | Err(_) => {
                         self.stray_frames += 1;
-                        return Ok(None);
+                        resend = true;
                     }
-                    _ => self.stray_frames += 1,
+                    Ok(_) => self.stray_frames += 1,
                 }
+            }
+            if resend {
+                self.early_resends += 1;
+                return Ok(None);
             }
         }
     }
@@ -543,5 +566,76 @@ impl<
             *dst = src;
         }
         Ok(n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bridge::{VirtualService, VirtualTransport};
+    use cgpi_core::{Adapter, Candidate, Config, Outcome};
+
+    /// The in-process device behind a line that damages one byte of the
+    /// next answer while `armed` (then disarms).
+    struct DamageNextAnswer {
+        inner: VirtualTransport,
+        armed: bool,
+    }
+
+    impl Transport for DamageNextAnswer {
+        fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
+            self.inner.send(bytes)
+        }
+        fn recv(&mut self, buf: &mut [u8], wait: Duration) -> io::Result<usize> {
+            let n = self.inner.recv(buf, wait)?;
+            if self.armed && n > 4 {
+                self.armed = false;
+                // A data byte in the middle; never turned into a delimiter.
+                let b = &mut buf[n / 2];
+                *b ^= if *b == 1 { 2 } else { 1 };
+            }
+            Ok(n)
+        }
+    }
+
+    fn bits<T: serde::Serialize>(v: &T) -> Vec<u8> {
+        postcard::to_allocvec(v).unwrap()
+    }
+
+    #[test]
+    fn a_damaged_answer_is_re_sent_at_once_and_applied_once() {
+        let config = Config::default();
+        let service = VirtualService::new(Adapter::new(config).unwrap(), [0, 1, 0]);
+        let line = DamageNextAnswer {
+            inner: InProcess::new(service),
+            armed: false,
+        };
+        // A long timeout: waiting for it would show in `timeouts`.
+        let options = LinkOptions {
+            timeout: Duration::from_secs(10),
+            retries: 2,
+        };
+        let mut link = Link::<_, 8, 8>::connect(line, options).unwrap();
+        let mut local = Adapter::<8, 8, 8, 32>::new(config).unwrap();
+        let cands = [
+            Candidate::movement(0.5, [0.25; 8], [0.5, 0.0, -0.5, 0.25]),
+            Candidate::stop(-0.5, [0.0; 8], [0.75, 0.5, 0.5, 0.0]),
+        ];
+
+        link.transport_mut().armed = true;
+        let scores = link.decide(&cands).unwrap();
+        assert_eq!(bits(&scores), bits(&local.decide(&cands).unwrap()));
+        let outcome = Outcome::moved(0, [0.5, 0.0, -0.5, 0.25]);
+        link.transport_mut().armed = true;
+        let report = link.observe(&outcome).unwrap();
+        assert_eq!(bits(&report), bits(&local.observe(&outcome).unwrap()));
+
+        // Each damaged answer was re-sent at once, without a timeout...
+        assert_eq!((link.early_resends, link.timeouts), (2, 0));
+        // ...with the same seq: answered from the cache, applied once.
+        let stats = link.stats().unwrap();
+        assert_eq!(stats.duplicates, 2, "{stats:?}");
+        assert_eq!((stats.decisions, stats.observations), (1, 1), "{stats:?}");
+        assert_eq!(link.state_digest().unwrap(), local.digest());
     }
 }

@@ -14,7 +14,7 @@
 use std::io;
 use std::time::Duration;
 
-use cgpi_core::wire::DeviceService;
+use cgpi_host::bridge::{VirtualService, VirtualTransport};
 use cgpi_host::link::{InProcess, Transport};
 
 /// A device that can be rebooted.
@@ -165,97 +165,52 @@ impl<T: Transport + Resettable> Transport for Faulty<T> {
     }
 }
 
-/// The firmware's device service in this process, rebooted on demand: a
-/// warm reset and a power cut both start a fresh service (default
-/// configuration, no session); the boot counter survives a warm reset only.
-pub struct VirtualDevice<
-    const N: usize,
-    const F: usize,
-    const H: usize,
-    const M: usize,
-    const RX: usize,
-    const TX: usize,
-    const S: usize,
-> {
-    pub transport: InProcess<N, F, H, M, RX, TX, S>,
+/// The firmware's device service in this process (the firmware profile,
+/// as `cgpi bridge --virtual` runs it), rebooted on demand: a warm reset
+/// and a power cut both start a fresh service (default configuration, no
+/// session); the boot counter survives a warm reset only.
+pub struct VirtualDevice {
+    pub transport: VirtualTransport,
     pub boot: u32,
 }
 
-impl<
-        const N: usize,
-        const F: usize,
-        const H: usize,
-        const M: usize,
-        const RX: usize,
-        const TX: usize,
-        const S: usize,
-    > VirtualDevice<N, F, H, M, RX, TX, S>
-{
+impl VirtualDevice {
     pub fn new() -> Self {
-        let mut d = VirtualDevice {
-            transport: InProcess::new(Self::service(1)),
+        VirtualDevice {
+            transport: Self::service(1),
             boot: 1,
-        };
-        d.boot = 1;
-        d
+        }
     }
 
-    fn service(boot: u32) -> DeviceService<N, F, H, M, RX, TX, S> {
+    fn service(boot: u32) -> VirtualTransport {
         let adapter = cgpi_core::Adapter::new(cgpi_core::Config::default())
             .unwrap_or_else(|e| panic!("default configuration: {e}"));
-        let mut s = DeviceService::new(adapter, [0, 1, 0]);
+        let mut s = VirtualService::new(adapter, [0, 1, 0]);
         s.set_boot(boot);
-        s
+        InProcess::new(s)
     }
 }
 
-impl<
-        const N: usize,
-        const F: usize,
-        const H: usize,
-        const M: usize,
-        const RX: usize,
-        const TX: usize,
-        const S: usize,
-    > Default for VirtualDevice<N, F, H, M, RX, TX, S>
-{
+impl Default for VirtualDevice {
     fn default() -> Self {
         Self::new()
     }
 }
 
-impl<
-        const N: usize,
-        const F: usize,
-        const H: usize,
-        const M: usize,
-        const RX: usize,
-        const TX: usize,
-        const S: usize,
-    > Resettable for VirtualDevice<N, F, H, M, RX, TX, S>
-{
+impl Resettable for VirtualDevice {
     fn warm_reset(&mut self) -> Result<(), String> {
         self.boot += 1;
-        self.transport = InProcess::new(Self::service(self.boot));
+        self.transport = Self::service(self.boot);
         Ok(())
     }
     fn power_cut(&mut self) -> Result<(), String> {
         self.boot = 1;
-        self.transport = InProcess::new(Self::service(1));
+        self.transport = Self::service(1);
         Ok(())
     }
 }
 
-impl<
-        const N: usize,
-        const F: usize,
-        const H: usize,
-        const M: usize,
-        const RX: usize,
-        const TX: usize,
-        const S: usize,
-    > Transport for VirtualDevice<N, F, H, M, RX, TX, S>
-{
+impl Transport for VirtualDevice {
     fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
         self.transport.send(bytes)
     }

@@ -26,8 +26,6 @@ use cgpi_tests::stream::{lively_config, Stream};
 use cgpi_tests::Board;
 use serde_json::{json, Value};
 
-type Virtual = VirtualDevice<8, 8, 8, 32, { bridge::RX }, { bridge::TX }, { bridge::STATE }>;
-
 const STEPS: usize = 2000;
 const EPISODE: usize = 25;
 /// Checkpoint interval of the faulty sessions (the default is 100).
@@ -162,6 +160,10 @@ struct Run {
     faults: u64,
     applied: Vec<(u64, Event)>,
     log: StepLog,
+    /// Attempts that waited the whole link timeout, and attempts cut short
+    /// by a damaged or unverifiable answer (re-sent at once).
+    timeouts: u64,
+    early_resends: u64,
 }
 
 /// The faulty session: `device` behind a damaged line with reboots, the
@@ -193,7 +195,9 @@ fn faulty_session<T: Transport + Resettable>(
     client.answer(&line.line);
     answers.push(line.line);
     let mut recoveries = s.recorder_mut().recoveries;
-    let transport = s.into_engine().into_transport();
+    let link = s.into_engine();
+    let mut waits = (link.timeouts, link.early_resends);
+    let transport = link.into_transport();
 
     // The bridge starts again with --resume: the device is brought to the
     // log's last state; the client repeats the decide it got no observe for.
@@ -213,7 +217,10 @@ fn faulty_session<T: Transport + Resettable>(
     answers.extend(drive(&mut s, &mut client, STEPS));
     let digest = s.handle_line(r#"{"op":"digest"}"#).line;
     recoveries += s.recorder_mut().recoveries;
-    let line = s.into_engine().into_transport();
+    let link = s.into_engine();
+    waits.0 += link.timeouts;
+    waits.1 += link.early_resends;
+    let line = link.into_transport();
     Run {
         answers,
         digest,
@@ -221,6 +228,8 @@ fn faulty_session<T: Transport + Resettable>(
         faults: line.faults,
         applied: line.applied,
         log: StepLog::read(log_path).unwrap(),
+        timeouts: waits.0,
+        early_resends: waits.1,
     }
 }
 
@@ -233,12 +242,14 @@ fn check(run: &Run, reference: &(Vec<String>, String), what: &str) {
     assert_eq!(run.log.steps.len(), STEPS, "{what}: logged steps");
     assert!(run.log.checkpoints.len() >= STEPS / K as usize - 1);
     eprintln!(
-        "{what}: {} answers equal, {} bytes damaged, events {:?}, {} recoveries, {} checkpoints",
+        "{what}: {} answers equal, {} bytes damaged, events {:?}, {} recoveries, {} checkpoints, {} full timeouts, {} early re-sends",
         run.answers.len(),
         run.faults,
         run.applied,
         run.recoveries,
-        run.log.checkpoints.len()
+        run.log.checkpoints.len(),
+        run.timeouts,
+        run.early_resends
     );
 }
 
@@ -251,7 +262,7 @@ fn in_process_reboots_faults_and_a_bridge_restart_change_no_answer() {
         retries: 12,
     };
     let run = faulty_session(
-        Virtual::new(),
+        VirtualDevice::new(),
         0xFA17,
         2e-4,
         events,
