@@ -16,9 +16,6 @@
 //! the protocol; review the diff and bump `NUMERICS_VERSION` or the protocol
 //! version accordingly).
 
-#[path = "../../cgpi-fw/src/stream.rs"]
-mod stream;
-
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -28,7 +25,7 @@ use cgpi_core::wire::{
 };
 use cgpi_core::{Adapter, Candidate, Outcome};
 use cgpi_host::steplog::{LogCandidate, LogHeader, LogScores, LogWriter, StepLog, StepRecord};
-use stream::{lively_config, Stream};
+use cgpi_tests::stream::{lively_config, Stream};
 
 const N: usize = 8;
 const F: usize = 8;

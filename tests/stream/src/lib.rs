@@ -7,9 +7,9 @@
 //! lives with the firmware, which runs it on the Cortex-M4).
 //!
 //! Depends on `cgpi-core` only, so `cgpi-host` can take it as a
-//! dev-dependency without a cycle. `cgpi-core`'s own tests cannot (that
-//! would be a dev-dependency cycle through `cgpi-core`) and include the file
-//! by `#[path]`.
+//! dev-dependency without a cycle. Tests of `cgpi-core` that need the
+//! stream live in the `cgpi-tests` crate (`tests/tests/canonical_nan.rs`),
+//! which depends on it normally.
 
 #![no_std]
 

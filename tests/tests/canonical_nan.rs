@@ -5,12 +5,9 @@
 //! with base logits near `±f32::MAX`, which produce NaN credit-verification
 //! gains and NaN gradients.
 
-#[path = "../../cgpi-fw/src/stream.rs"]
-mod stream;
-
 use cgpi_core::profile::FirmwareAdapter;
 use cgpi_core::Candidate;
-use stream::{lively_config, Stream};
+use cgpi_tests::stream::{lively_config, Stream};
 
 #[test]
 fn every_reported_nan_is_canonical() {
