@@ -488,6 +488,44 @@ impl<E, W: Write> Recorder<E, W> {
     where
         E: Engine<N, F>,
     {
+        self.observe_logging::<N, F>(outcome, None)
+    }
+
+    /// Runs one step of another log through the engine and records it (what
+    /// `cgpi import` does): its episode start, decision and observation,
+    /// with the step's oracle, and the step's own logged outputs where it
+    /// has them (so that `cgpi replay --check` still finds an output that
+    /// differs from what the engine computes) and the computed ones where it
+    /// has none. Returns whether an output was computed.
+    pub fn record_step<const N: usize, const F: usize>(
+        &mut self,
+        step: &StepRecord,
+    ) -> Result<bool, EngineError>
+    where
+        E: Engine<N, F>,
+    {
+        if step.begin_episode {
+            self.begin_episode::<N, F>()?;
+        }
+        self.decide::<N, F>(&to_core::<F>(&step.candidates)?)?;
+        if let (Some(p), Some(logged)) = (self.pending.as_mut(), &step.scores) {
+            p.scores = logged.clone();
+        }
+        self.oracle = step.oracle;
+        self.observe_logging::<N, F>(&step.outcome, step.report)?;
+        Ok(step.scores.is_none() || step.report.is_none())
+    }
+
+    /// [`Recorder::observe`], logging `logged` instead of the engine's
+    /// report when given.
+    fn observe_logging<const N: usize, const F: usize>(
+        &mut self,
+        outcome: &Outcome,
+        logged: Option<UpdateReport>,
+    ) -> Result<UpdateReport, EngineError>
+    where
+        E: Engine<N, F>,
+    {
         let report = self.call::<_, N, F>(|e| e.observe(outcome))?;
         if let Some(p) = self.pending.take() {
             self.begin_next = false;
@@ -496,7 +534,7 @@ impl<E, W: Write> Recorder<E, W> {
                 candidates: p.candidates,
                 outcome: *outcome,
                 scores: Some(p.scores),
-                report: Some(report),
+                report: Some(logged.unwrap_or(report)),
                 oracle: self.oracle.take(),
             };
             if let Some(log) = self.log.as_mut() {

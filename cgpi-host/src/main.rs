@@ -12,13 +12,13 @@ use std::time::Duration;
 use cgpi_core::profile::{firmware, reference, FirmwareAdapter, ReferenceAdapter};
 use cgpi_core::{Adapter, Config};
 use cgpi_host::config_file::FileConfig;
-use cgpi_host::engine::Engine;
+use cgpi_host::engine::{Engine, Recorder};
 use cgpi_host::json::{unhex, JsonHeader, JsonStep};
 use cgpi_host::link::{Link, LinkOptions, SerialTransport};
 use cgpi_host::qemu::{Board, Qemu};
 use cgpi_host::replay::replay;
 use cgpi_host::sim_commands as commands;
-use cgpi_host::steplog::{LogHeader, LogWriter, StepLog};
+use cgpi_host::steplog::StepLog;
 use cgpi_sim::agent::{PerceptionParams, Premises};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -494,48 +494,36 @@ fn import_with<const N: usize, const F: usize, const H: usize, const M: usize>(
     steps: &[JsonStep],
     output: &Path,
 ) -> Result<()> {
-    let mut adapter = if header.initial_state.is_empty() {
+    let adapter = if header.initial_state.is_empty() {
         Adapter::<N, F, H, M>::new(header.config)?
     } else {
         Adapter::<N, F, H, M>::from_state(
             &unhex(&header.initial_state).map_err(|e| Failure(2, format!("initial_state: {e}")))?,
         )?
     };
-    let log_header = LogHeader::new(
-        Adapter::<N, F, H, M>::DIMS,
-        *adapter.config(),
-        Engine::<N, F>::state(&mut adapter)?,
-        if header.writer.is_empty() {
-            concat!("cgpi import ", env!("CARGO_PKG_VERSION")).to_string()
-        } else {
-            header.writer.clone()
-        },
+    let writer = if header.writer.is_empty() {
+        concat!("cgpi import ", env!("CARGO_PKG_VERSION"))
+    } else {
+        header.writer.as_str()
+    };
+    let out = BufWriter::new(
+        File::create(output).map_err(|e| Failure(2, format!("{}: {e}", output.display())))?,
     );
-    let mut w = LogWriter::create(output, &log_header)?;
+    // The one step-log recorder writes the log (header from the adapter's
+    // state, then every step); an import holds no checkpoints.
+    let mut recorder = Recorder::new::<N, F>(adapter, Some(out), writer)?;
+    recorder.set_checkpoint_every(0);
     let mut computed = 0;
     for (i, js) in steps.iter().enumerate() {
-        let mut rec = js
+        let rec = js
             .to_record()
             .map_err(|e| Failure(2, format!("step {i}: {e}")))?;
-        // Run every step, so that computed outputs follow the right state.
-        if rec.begin_episode {
-            adapter.begin_episode();
-        }
-        let cands = cgpi_host::engine::to_core::<F>(&rec.candidates)
-            .map_err(|e| Failure(2, format!("step {i}: {e}")))?;
-        let scores = adapter
-            .decide(&cands)
-            .map_err(|e| Failure(2, format!("step {i}: {e}")))?;
-        let report = adapter
-            .observe(&rec.outcome)
-            .map_err(|e| Failure(2, format!("step {i}: {e}")))?;
-        if rec.scores.is_none() || rec.report.is_none() {
-            computed += 1;
-            rec.scores
-                .get_or_insert(cgpi_host::steplog::LogScores::from_core(&scores));
-            rec.report.get_or_insert(report);
-        }
-        w.step(&rec)?;
+        // Every step runs, so that computed outputs follow the right state.
+        computed += usize::from(
+            recorder
+                .record_step::<N, F>(&rec)
+                .map_err(|e| Failure(2, format!("step {i}: {e}")))?,
+        );
     }
     eprintln!(
         "cgpi: wrote {} steps ({} with computed outputs) to {}",

@@ -13,6 +13,7 @@ pub use cgpi_test_stream as stream;
 pub use cgpi_host::qemu::*;
 
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 use std::time::Duration;
 
 /// [`find_firmware`], panicking with the command to run when the image is
@@ -40,4 +41,26 @@ pub fn boot(board: &Board) -> Qemu {
 /// [`try_run_to_exit`], panicking on failure or timeout.
 pub fn run_to_exit(elf: &Path, timeout: Duration) -> (i32, String) {
     try_run_to_exit(elf, timeout).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The `cgpi` binary of this source tree, built by cargo (`escargot`) the
+/// first time a test process asks, so it is never stale; panics with
+/// cargo's message when it does not build. (Cargo sets `CARGO_BIN_EXE_cgpi`
+/// only for `cgpi-host`'s own tests.)
+pub fn cgpi_bin() -> &'static Path {
+    static BIN: OnceLock<Result<PathBuf, String>> = OnceLock::new();
+    let built = BIN.get_or_init(|| {
+        escargot::CargoBuild::new()
+            .manifest_path(root().join("Cargo.toml"))
+            .package("cgpi-host")
+            .bin("cgpi")
+            .current_release()
+            .run()
+            .map(|run| run.path().to_path_buf())
+            .map_err(|e| format!("cargo build -p cgpi-host --bin cgpi: {e}"))
+    });
+    match built {
+        Ok(p) => p,
+        Err(e) => panic!("{e}"),
+    }
 }

@@ -2,7 +2,7 @@
 //! on the firmware under QEMU), traces, export/import, damaged logs, what-if
 //! configurations.
 
-use cgpi_test_stream as stream;
+use cgpi_tests::stream;
 
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -17,7 +17,7 @@ use cgpi_host::steplog::StepLog;
 use stream::{lively_config, Stream};
 
 fn cgpi(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_cgpi"))
+    Command::new(cgpi_tests::cgpi_bin())
         .args(args)
         .output()
         .expect("run cgpi")
@@ -286,13 +286,7 @@ fn what_if_replays_use_the_file_and_bad_files_name_the_field() {
 #[test]
 fn logs_cross_between_the_firmware_and_the_host() {
     // Recorded on the firmware (QEMU, over the pty): replays identically in process.
-    let qemu = cgpi_host::qemu::Qemu::boot(
-        &cgpi_host::qemu::Board::mps2_an386(
-            cgpi_host::qemu::find_firmware("cgpi-fw").unwrap_or_else(|e| panic!("{e}")),
-        ),
-        false,
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    let qemu = cgpi_tests::boot(&cgpi_tests::mps2_an386());
     let options = LinkOptions {
         timeout: Duration::from_millis(1500),
         retries: 6,

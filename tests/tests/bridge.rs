@@ -8,7 +8,7 @@
 //! example client (`--virtual`). Every recorded log is replayed here and
 //! must reproduce the bridge's answers and final digest.
 
-use cgpi_test_stream as stream;
+use cgpi_tests::stream;
 
 use std::cell::RefCell;
 use std::io::{BufRead, BufReader, Cursor, Write};
@@ -95,7 +95,7 @@ struct BridgeProcess {
 
 impl BridgeProcess {
     fn spawn(args: &[&str]) -> BridgeProcess {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+        let mut child = Command::new(cgpi_tests::cgpi_bin())
             .args(args)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
@@ -742,7 +742,7 @@ fn write_config_file(path: &Path) {
 
 /// `cgpi replay LOG --check` accepts the log.
 fn assert_replays(log: &Path) {
-    let replay = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+    let replay = Command::new(cgpi_tests::cgpi_bin())
         .arg("replay")
         .arg(log)
         .arg("--check")
@@ -757,7 +757,7 @@ fn assert_replays(log: &Path) {
 }
 
 fn require_subcommand() {
-    let out = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+    let out = Command::new(cgpi_tests::cgpi_bin())
         .args(["bridge", "--help"])
         .output()
         .expect("run cgpi");
@@ -771,13 +771,7 @@ fn require_subcommand() {
 #[test]
 fn the_binary_bridges_to_the_firmware_under_qemu() {
     require_subcommand();
-    let qemu = cgpi_host::qemu::Qemu::boot(
-        &cgpi_host::qemu::Board::mps2_an386(
-            cgpi_host::qemu::find_firmware("cgpi-fw").unwrap_or_else(|e| panic!("{e}")),
-        ),
-        false,
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    let qemu = cgpi_tests::boot(&cgpi_tests::mps2_an386());
     let log_path = tmp("qemu.log");
     let config_path = tmp("lively.toml");
     write_config_file(&config_path);
@@ -843,11 +837,11 @@ fn the_binary_bridges_to_the_firmware_under_qemu() {
 #[test]
 fn the_python_example_client_runs() {
     require_subcommand();
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/bridge_client.py");
+    let script = cgpi_tests::root().join("cgpi-host/examples/bridge_client.py");
     let log_path = tmp("python.log");
     let out = Command::new("python3")
         .arg(&script)
-        .arg(env!("CARGO_BIN_EXE_cgpi"))
+        .arg(cgpi_tests::cgpi_bin())
         .arg(&log_path)
         .output()
         .expect("python3 (the example needs Python 3)");
