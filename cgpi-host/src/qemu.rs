@@ -27,21 +27,27 @@ pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
+/// The path the environment variable `var` names, joined with `file`
+/// (unless empty), when it is set: an error when that does not exist.
+fn from_env(var: &str, file: &str) -> Option<Result<PathBuf, String>> {
+    let mut p = PathBuf::from(std::env::var_os(var)?);
+    if !file.is_empty() {
+        p.push(file);
+    }
+    Some(if p.exists() {
+        Ok(p)
+    } else {
+        Err(format!("{var} names {}, which does not exist", p.display()))
+    })
+}
+
 /// The release ELF of a firmware binary (`cgpi-fw` or `cgpi-fw-bench`) for
 /// the QEMU board, as `.ci/fw-build.sh fw --release` leaves it, or in the
 /// directory named by `CGPI_FW_DIR`; an error naming the command to run
 /// when it is missing.
 pub fn find_firmware(bin: &str) -> Result<PathBuf, String> {
-    if let Ok(p) = std::env::var("CGPI_FW_DIR") {
-        let p = PathBuf::from(p).join(bin);
-        return if p.exists() {
-            Ok(p)
-        } else {
-            Err(format!(
-                "CGPI_FW_DIR names {}, which does not exist",
-                p.display()
-            ))
-        };
+    if let Some(p) = from_env("CGPI_FW_DIR", bin) {
+        return p;
     }
     let candidates = [
         root()
@@ -66,16 +72,8 @@ pub fn find_firmware(bin: &str) -> Result<PathBuf, String> {
 /// The Nucleo-F446RE firmware image: `CGPI_FW_NUCLEO`, or `cgpi-fw-nucleo`
 /// next to the QEMU-board image (where `.ci/test.sh` copies it).
 pub fn find_nucleo_firmware() -> Result<PathBuf, String> {
-    if let Ok(p) = std::env::var("CGPI_FW_NUCLEO") {
-        let p = PathBuf::from(p);
-        return if p.exists() {
-            Ok(p)
-        } else {
-            Err(format!(
-                "CGPI_FW_NUCLEO names {}, which does not exist",
-                p.display()
-            ))
-        };
+    if let Some(p) = from_env("CGPI_FW_NUCLEO", "") {
+        return p;
     }
     let p = find_firmware("cgpi-fw")?.with_file_name("cgpi-fw-nucleo");
     if p.exists() {

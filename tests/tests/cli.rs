@@ -60,6 +60,19 @@ fn recorded_in_process(name: &str, steps: u32) -> PathBuf {
     path
 }
 
+/// `cgpi export LOG -o NAME` (in the test directory), which must succeed.
+fn exported(log: &Path, name: &str) -> PathBuf {
+    let jsonl = tmp(name);
+    let o = cgpi(&[
+        "export",
+        log.to_str().unwrap(),
+        "-o",
+        jsonl.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    jsonl
+}
+
 #[test]
 fn replay_check_passes_on_its_own_log_and_traces_repeat() {
     let log = recorded_in_process("own.log", 120);
@@ -81,15 +94,7 @@ fn replay_check_passes_on_its_own_log_and_traces_repeat() {
 fn a_changed_output_is_found_with_its_step_and_field() {
     let log = recorded_in_process("tamper.log", 60);
     // Change one logged probability through export/import.
-    let jsonl = tmp("tamper.jsonl");
-    assert!(cgpi(&[
-        "export",
-        log.to_str().unwrap(),
-        "-o",
-        jsonl.to_str().unwrap()
-    ])
-    .status
-    .success());
+    let jsonl = exported(&log, "tamper.jsonl");
     let mut lines: Vec<serde_json::Value> = std::fs::read_to_string(&jsonl)
         .unwrap()
         .lines()
@@ -127,15 +132,7 @@ fn a_changed_output_is_found_with_its_step_and_field() {
 #[test]
 fn export_import_round_trips_and_import_computes_missing_outputs() {
     let log = recorded_in_process("rt.log", 80);
-    let jsonl = tmp("rt.jsonl");
-    assert!(cgpi(&[
-        "export",
-        log.to_str().unwrap(),
-        "-o",
-        jsonl.to_str().unwrap()
-    ])
-    .status
-    .success());
+    let jsonl = exported(&log, "rt.jsonl");
     let back = tmp("rt-back.log");
     assert!(cgpi(&[
         "import",
