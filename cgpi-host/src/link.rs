@@ -320,7 +320,7 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
                 .transport
                 .recv(&mut buf, (deadline - now).min(Duration::from_millis(50)))?;
             let mut resend = false;
-            for r in self.reader.feed::<N>(&buf[..n]) {
+            for r in self.reader.feed::<N>(buf.get(..n).unwrap_or(&buf)) {
                 match r {
                     Ok(Response { seq: Some(s), body }) if s == seq => return Ok(Some(body)),
                     Ok(Response {
@@ -363,7 +363,7 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
                 return Ok(all);
             }
             let n = self.transport.recv(&mut buf, Duration::from_millis(20))?;
-            let frames = self.reader.feed::<N>(&buf[..n]);
+            let frames = self.reader.feed::<N>(buf.get(..n).unwrap_or(&buf));
             if !frames.is_empty() {
                 last = Instant::now();
                 all.extend(frames);

@@ -193,6 +193,15 @@ struct SweepArgs {
     out: Option<PathBuf>,
 }
 
+/// The QEMU machines the firmware runs on (`cgpi_host::qemu::Board`).
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum QemuBoard {
+    #[value(name = "mps2-an386")]
+    Mps2An386,
+    #[value(name = "netduinoplus2")]
+    Netduinoplus2,
+}
+
 #[derive(Args)]
 struct ReplayArgs {
     /// The step log.
@@ -209,8 +218,12 @@ struct ReplayArgs {
     /// Replay on the firmware booted in QEMU.
     #[arg(long)]
     qemu: bool,
-    /// Firmware ELF for --qemu (default: the one .ci/fw-build.sh built).
-    #[arg(long)]
+    /// The QEMU machine for --qemu: mps2-an386 (the QEMU-board image) or
+    /// netduinoplus2 (the Nucleo-F446RE image, USART2 on the second serial port).
+    #[arg(long, value_enum, default_value = "mps2-an386", requires = "qemu")]
+    board: QemuBoard,
+    /// Firmware ELF for --qemu (default: the one .ci/fw-build.sh built for the board).
+    #[arg(long, requires = "qemu")]
     firmware: Option<PathBuf>,
     /// Compare every output bit for bit with the log (exit 1 at the first difference).
     #[arg(long, conflicts_with = "config")]
@@ -401,11 +414,17 @@ fn replay_on_device(args: &ReplayArgs, log: &StepLog) -> Result<()> {
     }
     let _qemu;
     let port = if args.qemu {
-        let elf = match &args.firmware {
-            Some(p) => p.clone(),
-            None => cgpi_host::qemu::find_firmware("cgpi-fw").map_err(|e| Failure(2, e))?,
+        let board = match (args.board, &args.firmware) {
+            (QemuBoard::Mps2An386, Some(p)) => Board::mps2_an386(p.clone()),
+            (QemuBoard::Mps2An386, None) => Board::mps2_an386(
+                cgpi_host::qemu::find_firmware("cgpi-fw").map_err(|e| Failure(2, e))?,
+            ),
+            (QemuBoard::Netduinoplus2, Some(p)) => Board::netduinoplus2(p.clone()),
+            (QemuBoard::Netduinoplus2, None) => Board::netduinoplus2(
+                cgpi_host::qemu::find_nucleo_firmware().map_err(|e| Failure(2, e))?,
+            ),
         };
-        let q = Qemu::boot(&Board::mps2_an386(elf), false).map_err(|e| Failure(2, e))?;
+        let q = Qemu::boot(&board, false).map_err(|e| Failure(2, e))?;
         let pty = q.pty.clone();
         _qemu = Some(q);
         pty

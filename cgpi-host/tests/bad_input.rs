@@ -208,6 +208,22 @@ fn every_command_refuses_malformed_input_with_a_message_and_exit_2() {
         ],
         "",
     );
+    assert_refused(
+        &[
+            "replay",
+            &good_log,
+            "--qemu",
+            "--board",
+            "netduinoplus2",
+            "--firmware",
+            "/no/such/firmware.elf",
+        ],
+        "",
+    );
+    // QEMU options without --qemu, and a board QEMU does not have.
+    assert_refused(&["replay", &good_log, "--board", "netduinoplus2"], "");
+    assert_refused(&["replay", &good_log, "--firmware", "/x.elf"], "");
+    assert_refused(&["replay", &good_log, "--qemu", "--board", "nucleo"], "");
 
     // Zero counts and bad numbers.
     assert_refused(

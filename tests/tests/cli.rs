@@ -1,5 +1,5 @@
 //! The `cgpi` command line on step logs: recording, replay (in process and
-//! on the firmware under QEMU), traces, export/import, damaged logs, what-if
+//! on the firmware under QEMU, on both boards), traces, export/import, damaged logs, what-if
 //! configurations.
 
 use cgpi_tests::stream;
@@ -316,6 +316,20 @@ fn logs_cross_between_the_firmware_and_the_host() {
     // Recorded in process: replays identically on the firmware.
     let in_process = recorded_in_process("host.log", 150);
     let o = cgpi(&["replay", in_process.to_str().unwrap(), "--qemu", "--check"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("identical: 150 steps"), "{}", text(&o));
+    // And on the Nucleo-F446RE image, booted on netduinoplus2.
+    let nucleo = cgpi_tests::netduinoplus2().elf;
+    let o = cgpi(&[
+        "replay",
+        in_process.to_str().unwrap(),
+        "--qemu",
+        "--board",
+        "netduinoplus2",
+        "--firmware",
+        nucleo.to_str().unwrap(),
+        "--check",
+    ]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("identical: 150 steps"), "{}", text(&o));
     // Both logs hold the same run.
