@@ -4,9 +4,9 @@
 //! service behind a link) and on a bare adapter is driven with the synthetic
 //! stream and compared bit for bit with a local `Adapter`; every kind of bad
 //! line gets its error and changes nothing. Then the real binary: on the
-//! firmware under QEMU over a pty (`--device`), and driven by the Python
-//! example client (`--virtual`). Every recorded log is replayed here and
-//! must reproduce the bridge's answers and final digest.
+//! firmware under QEMU over a pty (`--device`, on both boards), and driven
+//! by the Python example client (`--virtual`). Every recorded log is
+//! replayed here and must reproduce the bridge's answers and final digest.
 
 use cgpi_tests::stream;
 
@@ -770,10 +770,19 @@ fn require_subcommand() {
 
 #[test]
 fn the_binary_bridges_to_the_firmware_under_qemu() {
+    bridges_to(&cgpi_tests::mps2_an386());
+}
+
+#[test]
+fn the_binary_bridges_to_the_nucleo_firmware_on_netduinoplus2() {
+    bridges_to(&cgpi_tests::netduinoplus2());
+}
+
+fn bridges_to(board: &cgpi_tests::Board) {
     require_subcommand();
-    let qemu = cgpi_tests::boot(&cgpi_tests::mps2_an386());
-    let log_path = tmp("qemu.log");
-    let config_path = tmp("lively.toml");
+    let qemu = cgpi_tests::boot(board);
+    let log_path = tmp(&format!("qemu-{}.log", board.name));
+    let config_path = tmp(&format!("lively-{}.toml", board.name));
     write_config_file(&config_path);
     let mut bridge = BridgeProcess::spawn(&[
         "bridge",
