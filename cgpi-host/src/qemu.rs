@@ -14,7 +14,7 @@
 //! Every function here returns an error rather than panicking; the
 //! panicking conveniences for tests live in the `cgpi-tests` crate.
 
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -285,17 +285,22 @@ impl Qemu {
         sock.write_all(b"system_reset\n")
             .map_err(|e| format!("monitor: {e}"))?;
         // The monitor prints a prompt on connecting and another once it has
-        // run the command.
+        // run the command. A prompt ends no line, so count bytes, not lines.
         sock.set_read_timeout(Some(Duration::from_secs(5)))
             .map_err(|e| format!("monitor: {e}"))?;
-        let mut r = BufReader::new(sock);
-        let mut line = String::new();
-        let mut prompts = 0;
-        while prompts < 2 {
-            line.clear();
-            match r.read_line(&mut line) {
-                Ok(0) | Err(_) => break,
-                Ok(_) => prompts += line.matches("(qemu)").count(),
+        let mut seen = Vec::new();
+        let mut buf = [0u8; 256];
+        let prompts = |seen: &[u8]| seen.windows(6).filter(|w| w == b"(qemu)").count();
+        while prompts(&seen) < 2 {
+            match sock.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => seen.extend_from_slice(buf.get(..n).unwrap_or(&buf)),
+                Err(e) => {
+                    return Err(format!(
+                        "monitor: no prompt after system_reset ({e}); it printed {:?}",
+                        String::from_utf8_lossy(&seen)
+                    ))
+                }
             }
         }
         Ok(())
