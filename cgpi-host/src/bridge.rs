@@ -52,7 +52,7 @@ pub const STATE: usize = wire::state_blob_len::<N, F, H, M>();
 /// The device service of `--virtual`: the firmware's, in this process.
 pub type VirtualService = DeviceService<N, F, H, M, RX, TX, STATE>;
 /// The transport of `--virtual`.
-pub type VirtualTransport = InProcess<N, F, H, M, RX, TX, STATE>;
+pub type VirtualTransport = InProcess;
 /// The engine of `--virtual`.
 pub type VirtualLink = Link<VirtualTransport, N, F>;
 /// The engine of `--device`.

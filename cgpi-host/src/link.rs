@@ -512,21 +512,18 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
 }
 
 /// The device service running in this process: the same bytes as over a
-/// wire, without one (tests, `--virtual` bridges, replays).
-pub struct InProcess<
-    const N: usize,
-    const F: usize,
-    const H: usize,
-    const M: usize,
-    const RX: usize,
-    const TX: usize,
-    const S: usize,
-> {
-    pub service: Box<cgpi_core::wire::DeviceService<N, F, H, M, RX, TX, S>>,
+/// wire, without one (tests, `--virtual` bridges, replays). The service's
+/// capacities are erased: any profile's `DeviceService` fits.
+pub struct InProcess {
+    serve: Serve,
     outbox: std::collections::VecDeque<u8>,
 }
 
-impl<
+/// Feeds request bytes to the service; its response frames go to the outbox.
+type Serve = Box<dyn FnMut(&[u8], &mut std::collections::VecDeque<u8>)>;
+
+impl InProcess {
+    pub fn new<
         const N: usize,
         const F: usize,
         const H: usize,
@@ -534,29 +531,20 @@ impl<
         const RX: usize,
         const TX: usize,
         const S: usize,
-    > InProcess<N, F, H, M, RX, TX, S>
-{
-    pub fn new(service: cgpi_core::wire::DeviceService<N, F, H, M, RX, TX, S>) -> Self {
+    >(
+        service: cgpi_core::wire::DeviceService<N, F, H, M, RX, TX, S>,
+    ) -> Self {
+        let mut service = Box::new(service);
         InProcess {
-            service: Box::new(service),
+            serve: Box::new(move |bytes, outbox| service.receive_all(bytes, |f| outbox.extend(f))),
             outbox: Default::default(),
         }
     }
 }
 
-impl<
-        const N: usize,
-        const F: usize,
-        const H: usize,
-        const M: usize,
-        const RX: usize,
-        const TX: usize,
-        const S: usize,
-    > Transport for InProcess<N, F, H, M, RX, TX, S>
-{
+impl Transport for InProcess {
     fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
-        let outbox = &mut self.outbox;
-        self.service.receive_all(bytes, |f| outbox.extend(f));
+        (self.serve)(bytes, &mut self.outbox);
         Ok(())
     }
 
