@@ -1,8 +1,8 @@
 //! The `cgpi` command line on step logs: recording, replay (in process and
-//! on the firmware under QEMU), traces, export/import, damaged logs, what-if
+//! on the firmware under QEMU, on both boards), traces, export/import, damaged logs, what-if
 //! configurations.
 
-use cgpi_test_stream as stream;
+use cgpi_tests::stream;
 
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -17,7 +17,7 @@ use cgpi_host::steplog::StepLog;
 use stream::{lively_config, Stream};
 
 fn cgpi(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_cgpi"))
+    Command::new(cgpi_tests::cgpi_bin())
         .args(args)
         .output()
         .expect("run cgpi")
@@ -60,6 +60,19 @@ fn recorded_in_process(name: &str, steps: u32) -> PathBuf {
     path
 }
 
+/// `cgpi export LOG -o NAME` (in the test directory), which must succeed.
+fn exported(log: &Path, name: &str) -> PathBuf {
+    let jsonl = tmp(name);
+    let o = cgpi(&[
+        "export",
+        log.to_str().unwrap(),
+        "-o",
+        jsonl.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    jsonl
+}
+
 #[test]
 fn replay_check_passes_on_its_own_log_and_traces_repeat() {
     let log = recorded_in_process("own.log", 120);
@@ -81,15 +94,7 @@ fn replay_check_passes_on_its_own_log_and_traces_repeat() {
 fn a_changed_output_is_found_with_its_step_and_field() {
     let log = recorded_in_process("tamper.log", 60);
     // Change one logged probability through export/import.
-    let jsonl = tmp("tamper.jsonl");
-    assert!(cgpi(&[
-        "export",
-        log.to_str().unwrap(),
-        "-o",
-        jsonl.to_str().unwrap()
-    ])
-    .status
-    .success());
+    let jsonl = exported(&log, "tamper.jsonl");
     let mut lines: Vec<serde_json::Value> = std::fs::read_to_string(&jsonl)
         .unwrap()
         .lines()
@@ -127,15 +132,7 @@ fn a_changed_output_is_found_with_its_step_and_field() {
 #[test]
 fn export_import_round_trips_and_import_computes_missing_outputs() {
     let log = recorded_in_process("rt.log", 80);
-    let jsonl = tmp("rt.jsonl");
-    assert!(cgpi(&[
-        "export",
-        log.to_str().unwrap(),
-        "-o",
-        jsonl.to_str().unwrap()
-    ])
-    .status
-    .success());
+    let jsonl = exported(&log, "rt.jsonl");
     let back = tmp("rt-back.log");
     assert!(cgpi(&[
         "import",
@@ -286,10 +283,7 @@ fn what_if_replays_use_the_file_and_bad_files_name_the_field() {
 #[test]
 fn logs_cross_between_the_firmware_and_the_host() {
     // Recorded on the firmware (QEMU, over the pty): replays identically in process.
-    let qemu = cgpi_host::qemu::Qemu::try_boot_on_pty(
-        &cgpi_host::qemu::find_firmware("cgpi-fw").unwrap_or_else(|e| panic!("{e}")),
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    let qemu = cgpi_tests::boot(&cgpi_tests::mps2_an386());
     let options = LinkOptions {
         timeout: Duration::from_millis(1500),
         retries: 6,
@@ -322,6 +316,20 @@ fn logs_cross_between_the_firmware_and_the_host() {
     // Recorded in process: replays identically on the firmware.
     let in_process = recorded_in_process("host.log", 150);
     let o = cgpi(&["replay", in_process.to_str().unwrap(), "--qemu", "--check"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("identical: 150 steps"), "{}", text(&o));
+    // And on the Nucleo-F446RE image, booted on netduinoplus2.
+    let nucleo = cgpi_tests::netduinoplus2().elf;
+    let o = cgpi(&[
+        "replay",
+        in_process.to_str().unwrap(),
+        "--qemu",
+        "--board",
+        "netduinoplus2",
+        "--firmware",
+        nucleo.to_str().unwrap(),
+        "--check",
+    ]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("identical: 150 steps"), "{}", text(&o));
     // Both logs hold the same run.
