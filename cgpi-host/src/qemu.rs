@@ -269,6 +269,31 @@ impl Qemu {
     /// A warm reset: `system_reset` on the QEMU monitor (RAM is kept, the
     /// CPU restarts at the reset vector). Needs a boot with the monitor.
     pub fn system_reset(&mut self) -> Result<(), String> {
+        self.monitor_command("system_reset").map(|_| ())
+    }
+
+    /// `len` bytes of the guest's physical memory at `addr`, through the
+    /// monitor's `pmemsave` (the RAM tests read the painted stack with it).
+    /// Needs a boot with the monitor.
+    pub fn memory(&mut self, addr: u64, len: u64) -> Result<Vec<u8>, String> {
+        let Some(socket) = &self.monitor else {
+            return Err("this QEMU was booted without a monitor".into());
+        };
+        let file = socket.with_extension("bin");
+        let _ = std::fs::remove_file(&file);
+        self.monitor_command(&format!("pmemsave {addr:#x} {len} \"{}\"", file.display()))?;
+        let bytes = std::fs::read(&file).map_err(|e| format!("pmemsave: {e}"));
+        let _ = std::fs::remove_file(&file);
+        let bytes = bytes?;
+        if bytes.len() as u64 != len {
+            return Err(format!("pmemsave wrote {} of {len} bytes", bytes.len()));
+        }
+        Ok(bytes)
+    }
+
+    /// Runs one command on the QEMU monitor and returns what it printed,
+    /// once the command has finished (the monitor's next prompt).
+    pub fn monitor_command(&mut self, command: &str) -> Result<String, String> {
         let Some(path) = &self.monitor else {
             return Err("this QEMU was booted without a monitor".into());
         };
@@ -282,11 +307,11 @@ impl Qemu {
                 Err(_) => std::thread::sleep(Duration::from_millis(20)),
             }
         };
-        sock.write_all(b"system_reset\n")
+        sock.write_all(format!("{command}\n").as_bytes())
             .map_err(|e| format!("monitor: {e}"))?;
         // The monitor prints a prompt on connecting and another once it has
         // run the command. A prompt ends no line, so count bytes, not lines.
-        sock.set_read_timeout(Some(Duration::from_secs(5)))
+        sock.set_read_timeout(Some(Duration::from_secs(10)))
             .map_err(|e| format!("monitor: {e}"))?;
         let mut seen = Vec::new();
         let mut buf = [0u8; 256];
@@ -297,13 +322,13 @@ impl Qemu {
                 Ok(n) => seen.extend_from_slice(buf.get(..n).unwrap_or(&buf)),
                 Err(e) => {
                     return Err(format!(
-                        "monitor: no prompt after system_reset ({e}); it printed {:?}",
+                        "monitor: no prompt after {command:?} ({e}); it printed {:?}",
                         String::from_utf8_lossy(&seen)
                     ))
                 }
             }
         }
-        Ok(())
+        Ok(String::from_utf8_lossy(&seen).into_owned())
     }
 }
 

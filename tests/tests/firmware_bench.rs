@@ -5,30 +5,26 @@
 //! the real `cgpi-fw` images, served over their UART, their painted stack
 //! read back through the QEMU monitor.
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::os::unix::net::UnixStream;
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
 use cgpi_core::wire::{frame, HandlerError, Request, RequestBody, ResponseBody, WireError};
 use cgpi_core::{Adapter, Candidate};
 use cgpi_host::link::{Link, LinkError as HostError, LinkOptions, SerialTransport};
-use cgpi_tests::board::Board;
+use cgpi_host::qemu::{find_nucleo_firmware, Board, Qemu};
 use cgpi_tests::stream::{lively_config, Stream};
 
 /// Budgets (issue 8), in deterministic units: instructions under QEMU
 /// `-icount shift=0` and bytes from `size` plus the painted stack. A change
 /// that exceeds one fails here; host times stay in criterion benchmarks.
-/// Where the target is not met yet, the budget is today's figure (the
-/// target in the comment), so a regression still fails.
 mod budget {
-    /// Firmware profile, full step (proposal + verification over |V| = M). Target 150 000.
+    /// Firmware profile, full step (proposal + verification over |V| = M). Target (met) 150 000.
     pub const FIRMWARE_FULL_STEP: u64 = 150_000;
-    /// Firmware profile, mean step over the 400-step stream. Target 40 000.
-    pub const FIRMWARE_MEAN_STEP: u64 = 40_000; // measured 39 209
-    /// Reference dims, full step. Target 1 000 000.
-    pub const REFERENCE_FULL_STEP: u64 = 1_750_000; // measured 1 748 552
+    /// Firmware profile, mean step over the 400-step stream. Target (met) 40 000.
+    pub const FIRMWARE_MEAN_STEP: u64 = 40_000;
+    /// Reference dims, full step. Target (met) 1 000 000.
+    pub const REFERENCE_FULL_STEP: u64 = 1_000_000;
     /// Firmware RAM: static (.data + .bss + .uninit of cgpi-fw) + the
     /// painted stack high-water of the same image after boot and serving
     /// (session, steps, Stats, GetState, PutState, refused input), read
@@ -189,99 +185,6 @@ fn symbol(elf: &Path, name: &str) -> u64 {
         .unwrap_or_else(|| panic!("no symbol {name} in {}", elf.display()))
 }
 
-/// The QEMU-board firmware, UART0 on a pty and the monitor on a socket.
-struct Machine {
-    child: std::process::Child,
-    monitor: std::path::PathBuf,
-    pty: String,
-}
-
-impl Drop for Machine {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-        let _ = std::fs::remove_file(&self.monitor);
-    }
-}
-
-impl Machine {
-    fn boot(board: &Board) -> Machine {
-        let monitor = std::env::temp_dir().join(format!(
-            "cgpi-ram-monitor-{}-{}.sock",
-            std::process::id(),
-            board.name
-        ));
-        let _ = std::fs::remove_file(&monitor);
-        let mut qemu = Command::new("qemu-system-arm");
-        qemu.args(["-machine", board.machine, "-display", "none"]);
-        if let Some(cpu) = board.cpu {
-            qemu.args(["-cpu", cpu]);
-        }
-        if board.semihosting {
-            qemu.args(["-semihosting-config", "enable=on,target=native"]);
-        }
-        let mut child = qemu
-            .arg("-monitor")
-            .arg(format!("unix:{},server,nowait", monitor.display()))
-            .args(board.serial)
-            .arg("-kernel")
-            .arg(&board.elf)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("qemu-system-arm (.ci/setup.sh installs it)");
-        let stdout = child.stdout.take().unwrap();
-        let mut lines = BufReader::new(stdout).lines();
-        let pty = loop {
-            let line = lines
-                .next()
-                .expect("QEMU exited before it reported its pty")
-                .unwrap();
-            if let Some(i) = line.find("/dev/pts/") {
-                break line[i..].split_whitespace().next().unwrap().to_string();
-            }
-        };
-        std::thread::spawn(move || for _ in lines {});
-        Machine {
-            child,
-            monitor,
-            pty,
-        }
-    }
-
-    /// `len` bytes of the guest's physical memory at `addr` (monitor `pmemsave`).
-    fn memory(&self, addr: u64, len: u64) -> Vec<u8> {
-        let file = self.monitor.with_extension("bin");
-        let _ = std::fs::remove_file(&file);
-        let deadline = Instant::now() + Duration::from_secs(10);
-        let mut sock = loop {
-            match UnixStream::connect(&self.monitor) {
-                Ok(s) => break s,
-                Err(e) if Instant::now() > deadline => panic!("monitor: {e}"),
-                Err(_) => std::thread::sleep(Duration::from_millis(20)),
-            }
-        };
-        writeln!(sock, "pmemsave {addr:#x} {len} \"{}\"", file.display()).unwrap();
-        writeln!(sock, "info version").unwrap();
-        sock.set_read_timeout(Some(Duration::from_secs(10)))
-            .unwrap();
-        // The monitor prints a prompt after each command: wait for the third.
-        let mut seen = String::new();
-        let mut buf = [0u8; 512];
-        while seen.matches("(qemu)").count() < 3 {
-            match sock.read(&mut buf) {
-                Ok(0) | Err(_) => break,
-                Ok(n) => seen.push_str(&String::from_utf8_lossy(&buf[..n])),
-            }
-        }
-        let bytes = std::fs::read(&file).unwrap_or_else(|e| panic!("pmemsave: {e}; {seen}"));
-        let _ = std::fs::remove_file(&file);
-        assert_eq!(bytes.len() as u64, len, "pmemsave wrote a short dump");
-        bytes
-    }
-}
-
 /// `cgpi_fw::stack`'s paint pattern.
 const PAINT: u32 = 0x5A5A_A5A5;
 
@@ -297,7 +200,7 @@ fn serving_ram(board: &Board) -> (u64, u64) {
     let statics = static_ram(elf);
     let bottom = symbol(elf, "__sheap");
     let top = symbol(elf, "_stack_start");
-    let machine = Machine::boot(board);
+    let mut machine = Qemu::boot(board, true).unwrap_or_else(|e| panic!("{e}"));
     let transport = SerialTransport::open(&machine.pty, 115_200).expect("open the pty");
     let options = LinkOptions {
         timeout: Duration::from_millis(1500),
@@ -364,7 +267,9 @@ fn serving_ram(board: &Board) -> (u64, u64) {
         Ok(ResponseBody::Stats(_))
     ));
 
-    let dump = machine.memory(bottom, top - bottom);
+    let dump = machine
+        .memory(bottom, top - bottom)
+        .unwrap_or_else(|e| panic!("{e}"));
     let untouched = dump
         .chunks_exact(4)
         .take_while(|w| u32::from_le_bytes([w[0], w[1], w[2], w[3]]) == PAINT)
@@ -397,6 +302,6 @@ fn the_serving_firmware_fits_its_ram_budget() {
 /// QEMU's netduinoplus2.
 #[test]
 fn the_nucleo_firmware_fits_its_ram_budget() {
-    let elf = cgpi_tests::board::find_nucleo_firmware().unwrap_or_else(|e| panic!("{e}"));
+    let elf = find_nucleo_firmware().unwrap_or_else(|e| panic!("{e}"));
     check_ram(Board::netduinoplus2(elf));
 }
