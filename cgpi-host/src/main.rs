@@ -64,7 +64,7 @@ enum Command {
     },
     /// The grid search that chose CGPI's defaults, on tuning worlds only.
     Tune {
-        /// World premises: calibrated or original.
+        /// World premises: calibrated (the default fit), calibrated-v1 (the first fit) or original (before issue 11).
         #[arg(long, default_value = "calibrated")]
         world: Premises,
         #[arg(long, default_value_t = 120, value_parser = positive)]
@@ -131,7 +131,7 @@ struct DemoArgs {
     /// Output directory for the step log, summary.json and the SVG plots.
     #[arg(long, default_value = "target/cgpi-demo")]
     out: PathBuf,
-    /// World premises: calibrated (fitted to the published baselines) or original (before issue 11).
+    /// World premises: calibrated (fitted to the published baselines; the default), calibrated-v1 (the first fit) or original (before issue 11).
     #[arg(long, default_value = "calibrated")]
     world: Premises,
     /// Strength of the unseen worlds' backbone shift (default: the world's).
@@ -164,7 +164,7 @@ struct EvalArgs {
     /// CGPI configuration (TOML) instead of the defaults.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// World premises: calibrated (fitted to the published baselines) or original (before issue 11).
+    /// World premises: calibrated (fitted to the published baselines; the default), calibrated-v1 (the first fit) or original (before issue 11).
     #[arg(long, default_value = "calibrated")]
     world: Premises,
     /// Run the stream on seen-like worlds (no shift) instead of unseen ones.
@@ -183,9 +183,9 @@ struct SweepArgs {
     seeds: Vec<u64>,
     #[arg(long, value_delimiter = ',', default_value = "0,1,2,3,4")]
     shifts: Vec<f32>,
-    #[arg(long, value_delimiter = ',', default_value = "0.15,0.3,0.6,1.2")]
+    #[arg(long, value_delimiter = ',', default_value = "0.15,0.225,0.3,0.6,1.2")]
     noises: Vec<f32>,
-    /// World premises: calibrated or original.
+    /// World premises: calibrated (the default fit), calibrated-v1 (the first fit) or original (before issue 11).
     #[arg(long, default_value = "calibrated")]
     world: Premises,
     /// Write sweep.svg and sweep.json here.
