@@ -49,6 +49,13 @@ size "$CGPI_FW_DIR/cgpi-fw"
 step "cargo test --workspace"
 cargo test --workspace
 
+# The numerics promise the same bits from any code generation (math.rs: no
+# fusing, no reordering). The golden step log is replayed by a release build
+# that may use AVX2 and FMA (x86-64-v3), where the processor has them.
+if grep -qw avx2 /proc/cpuinfo && grep -qw fma /proc/cpuinfo; then cpu=x86-64-v3; else cpu=x86-64-v2; fi
+step "golden fixtures, bit for bit, from a release build for -C target-cpu=$cpu"
+RUSTFLAGS="-C target-cpu=$cpu" cargo test --release -p cgpi-tests --test golden --target-dir "target/$cpu"
+
 step "cargo fuzz smoke run (${CGPI_FUZZ_SECONDS:-20} s per target, on a copy of the committed corpus)"
 command -v cargo-fuzz >/dev/null 2>&1 || cargo +nightly install cargo-fuzz --locked
 for t in wire_service state_import steplog_read json_import; do
