@@ -244,7 +244,8 @@ pub fn is_reboot(e: &EngineError) -> bool {
     matches!(e, EngineError::Link(LinkError::Rebooted))
 }
 
-fn same_bits<T: serde::Serialize>(a: &T, b: &T) -> bool {
+/// Whether two outputs have the same postcard bytes (bit for bit).
+pub fn same_bits<T: serde::Serialize>(a: &T, b: &T) -> bool {
     match (postcard::to_allocvec(a), postcard::to_allocvec(b)) {
         (Ok(a), Ok(b)) => a == b,
         _ => false,

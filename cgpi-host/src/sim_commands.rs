@@ -22,7 +22,8 @@ use cgpi_sim::run::{
     run, run_with_steps, Method, MethodSpec, RunOptions, RunRecord, SimAdapter, SimStep,
 };
 
-use crate::steplog::{LogCandidate, LogError, LogHeader, LogScores, LogWriter, StepRecord};
+use crate::engine::{same_bits, EngineError, Recorder};
+use cgpi_core::profile::firmware;
 
 /// Counterfactual horizon `H` (`method.md` §7).
 pub const HORIZON: u32 = 3;
@@ -62,6 +63,12 @@ fn builtin_setup(
 
 /// [`run`], writing every step of a CGPI method (with oracle progress) to
 /// a step log, and calling `on_episode` after each episode.
+///
+/// The log is written by the one step-log writer, [`Recorder`]: each step
+/// the simulator's adapter took is run again through a recorder around a
+/// second, fresh adapter under the same configuration, and the two must
+/// agree bit for bit (scores and update report), so a log the demo writes
+/// is one that `cgpi replay --check` reproduces by construction.
 pub fn run_logged(
     worlds: &[cgpi_sim::agent::SimWorld],
     episodes: &[(usize, cgpi_sim::world::Episode)],
@@ -69,7 +76,7 @@ pub fn run_logged(
     opts: &RunOptions,
     log: Option<&mut dyn std::io::Write>,
     on_episode: &mut dyn FnMut(),
-) -> Result<RunRecord, LogError> {
+) -> Result<RunRecord, EngineError> {
     let (Some(out), Method::Cgpi(cfg)) = (log, &spec.method) else {
         return Ok(run_with_steps(
             worlds,
@@ -80,39 +87,23 @@ pub fn run_logged(
             on_episode,
         ));
     };
-    let adapter =
-        SimAdapter::new(*cfg).map_err(|e| LogError::Io(std::io::Error::other(e.to_string())))?;
-    let mut state = vec![0u8; adapter.state_len()];
-    let n = adapter
-        .export_state(&mut state)
-        .map(|s| s.len())
-        .unwrap_or(0);
-    state.truncate(n);
-    let header = LogHeader::new(
-        SimAdapter::DIMS,
-        *cfg,
-        state,
-        concat!("cgpi simulator ", env!("CARGO_PKG_VERSION")).to_string(),
-    );
-    let mut writer = LogWriter::new(out, &header)?;
+    let engine = SimAdapter::new(*cfg).map_err(|e| EngineError::Other(e.to_string()))?;
+    let mut recorder = Recorder::new::<{ firmware::N }, { firmware::F }>(
+        engine,
+        Some(out),
+        concat!("cgpi simulator ", env!("CARGO_PKG_VERSION")),
+    )?;
+    // The simulator's log is replayed from its header's initial state; it
+    // needs no checkpoints (they are for recovering a rebooted device).
+    recorder.set_checkpoint_every(0);
     let mut error = None;
+    let mut steps = 0u64;
     let mut sink = |step: &SimStep| {
         if error.is_none() {
-            let record = StepRecord {
-                begin_episode: step.begin_episode,
-                candidates: step
-                    .candidates
-                    .iter()
-                    .map(LogCandidate::from_core)
-                    .collect(),
-                outcome: step.outcome,
-                scores: Some(LogScores::from_core(step.scores)),
-                report: Some(step.report),
-                oracle: step.oracle,
-            };
-            if let Err(e) = writer.step(&record) {
+            if let Err(e) = record_sim_step(&mut recorder, step, steps) {
                 error = Some(e);
             }
+            steps += 1;
         }
     };
     let rec = run_with_steps(worlds, episodes, spec, opts, &mut sink, on_episode);
@@ -120,6 +111,29 @@ pub fn run_logged(
         Some(e) => Err(e),
         None => Ok(rec),
     }
+}
+
+/// One simulated step through the recorder; an error when the recorder's
+/// adapter computes other bits than the simulator's.
+fn record_sim_step<W: std::io::Write>(
+    recorder: &mut Recorder<SimAdapter, W>,
+    step: &SimStep,
+    index: u64,
+) -> Result<(), EngineError> {
+    const N: usize = firmware::N;
+    const F: usize = firmware::F;
+    if step.begin_episode {
+        recorder.begin_episode::<N, F>()?;
+    }
+    let scores = recorder.decide::<N, F>(step.candidates)?;
+    recorder.oracle = step.oracle;
+    let report = recorder.observe::<N, F>(&step.outcome)?;
+    if !same_bits(&scores, step.scores) || !same_bits(&report, &step.report) {
+        return Err(EngineError::Other(format!(
+            "step {index}: the recorded adapter computes other bits than the simulator's"
+        )));
+    }
+    Ok(())
 }
 
 /// `cgpi demo`: frozen and CGPI side by side on one stream of built-in worlds.
