@@ -394,8 +394,15 @@ pub fn hex(bytes: &[u8]) -> String {
 /// an error naming its position, never a panic).
 pub fn unhex(s: &str) -> Result<Vec<u8>, String> {
     ::hex::decode(s).map_err(|e| match e {
+        // `hex` reports the offending byte as a `char` and its byte index;
+        // name the character of the text that holds that byte instead.
         ::hex::FromHexError::InvalidHexCharacter { c, index } => {
-            format!("{c:?} at character {index} is not a hex digit")
+            let (at, found) = s
+                .char_indices()
+                .enumerate()
+                .find(|&(_, (i, ch))| i <= index && index < i + ch.len_utf8())
+                .map_or((index, c), |(n, (_, ch))| (n, ch));
+            format!("{found:?} at character {at} is not a hex digit")
         }
         ::hex::FromHexError::OddLength => "odd number of hex digits".into(),
         other => other.to_string(),

@@ -181,6 +181,22 @@ fn every_command_refuses_malformed_input_with_a_message_and_exit_2() {
         let out = tmp(&format!("bad{i}.log"));
         assert_refused(&["import", &input, "-o", out.to_str().unwrap()], "");
     }
+    // The message names the character of the text ("0é0": the second), not
+    // the byte of its UTF-8 encoding that the hex decoder stopped at.
+    let o = cgpi(
+        &[
+            "import",
+            &write("bad1.jsonl", bad_jsons[1].as_bytes()),
+            "-o",
+            tmp("bad1.log").to_str().unwrap(),
+        ],
+        "",
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("'é' at character 1 is not a hex digit"),
+        "{err}"
+    );
     assert_refused(
         &[
             "import",
