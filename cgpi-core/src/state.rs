@@ -77,6 +77,9 @@ pub enum StateError {
     InvalidConfig(ConfigError),
     /// An invariant of the decoded state does not hold.
     Corrupt(StatePart),
+    /// The second pass of an import ([`ImportPass::Apply`]) read a part
+    /// whose bytes differ from those the first pass checked.
+    Changed,
 }
 
 impl fmt::Display for StateError {
@@ -101,6 +104,9 @@ impl fmt::Display for StateError {
             StateError::TrailingBytes => f.write_str("bytes follow the state blob"),
             StateError::InvalidConfig(e) => write!(f, "state blob holds an {e}"),
             StateError::Corrupt(part) => write!(f, "state blob: {part:?} breaks an invariant"),
+            StateError::Changed => f.write_str(
+                "state blob changed between the check and the apply pass of its import",
+            ),
         }
     }
 }
@@ -192,7 +198,6 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
 
     /// Decodes and checks a state blob into a new adapter.
     pub fn from_state(bytes: &[u8]) -> Result<Self, StateError> {
-        Self::check_state(bytes)?;
         let mut adapter = Adapter {
             config: crate::config::Config::default(),
             retained: crate::adapter::RetainedState::initial(0),
@@ -200,162 +205,410 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             pending: None,
             counters: Counters::default(),
         };
-        adapter.apply_state(bytes)?;
+        adapter.import_state(bytes)?;
         Ok(adapter)
     }
 
     /// Replaces this adapter's whole state with a blob's; on error nothing changes.
     ///
     /// In place, without a second adapter (which a microcontroller could not
-    /// hold on its stack): the blob is first decoded and checked part by part
-    /// (configuration, retained state, one memory entry at a time, pending
-    /// decision, counters), each part dropped once checked; only a blob that
-    /// passes every check is decoded a second time, straight into `self`.
+    /// hold on its stack): a [`StateImport`] first reads and checks the blob
+    /// part by part (configuration, retained state, one memory entry at a
+    /// time, pending decision, counters), each part dropped once checked;
+    /// only a blob that passes every check is read a second time, straight
+    /// into `self`.
     pub fn import_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
-        Self::check_state(bytes)?;
-        self.apply_state(bytes)
+        let mut import = StateImport::<N, F, H, M>::new();
+        import.run(self, bytes)?;
+        let mut import = import.into_apply();
+        import.run(self, bytes)
+    }
+}
+
+/// What a pass of a [`StateImport`] does with the parts it reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ImportPass {
+    /// Decode and check every part, and note its digest; the adapter is
+    /// not touched.
+    Check,
+    /// Decode every part again, compare its digest with the checked pass's,
+    /// and write it into the adapter.
+    Apply,
+}
+
+/// The parts of a blob in the order an import reads them (the field order
+/// of the `Adapter` serde derive, after the header).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Part {
+    Header,
+    Config,
+    Params,
+    Step,
+    FirstMoment,
+    SecondMoment,
+    MemoryLen,
+    Entry(u16),
+    Oldest,
+    Pending,
+    Counters,
+    End,
+}
+
+impl Part {
+    /// Its digest slot among the parts that are not memory entries.
+    fn fixed_slot(self) -> Option<usize> {
+        Some(match self {
+            Part::Header => 0,
+            Part::Config => 1,
+            Part::Params => 2,
+            Part::Step => 3,
+            Part::FirstMoment => 4,
+            Part::SecondMoment => 5,
+            Part::MemoryLen => 6,
+            Part::Oldest => 7,
+            Part::Pending => 8,
+            Part::Counters => 9,
+            Part::Entry(_) | Part::End => return None,
+        })
+    }
+}
+
+/// Parts of a blob that are not memory entries.
+const FIXED_PARTS: usize = 10;
+
+/// A state import that reads a blob one part at a time, in two passes over
+/// the same bytes, so that no buffer ever holds the whole blob.
+///
+/// The [`ImportPass::Check`] pass decodes and checks every part (each
+/// invariant [`Adapter::import_state`] promises) and notes each part's
+/// 64-bit FNV-1a digest; the adapter is untouched, so a blob that fails
+/// leaves it bit-identical. The [`ImportPass::Apply`] pass
+/// ([`StateImport::into_apply`]) reads the same bytes again, refuses a part
+/// whose digest differs from the checked one ([`StateError::Changed`])
+/// before writing it, and writes every other part into the adapter; its
+/// [`StateImport::finish`] refreshes the derived state. An Apply pass that
+/// stops early leaves the adapter holding part of the blob
+/// ([`StateImport::wrote`]): the device service refuses to compute on such
+/// an adapter until a whole import or a reset.
+///
+/// [`StateImport::part`] takes the next part from the front of its input and
+/// says how many bytes it used, or that the input holds only the beginning
+/// of it: a caller with chunks keeps the unread bytes and appends the next
+/// chunk (the device service does, in a buffer of
+/// [`state_part_len`] bytes); a caller with the whole blob calls
+/// [`StateImport::run`].
+#[derive(Clone, Debug)]
+pub struct StateImport<const N: usize, const F: usize, const H: usize, const M: usize> {
+    pass: ImportPass,
+    next: Part,
+    memory_len: u16,
+    finite: bool,
+    wrote: bool,
+    fixed: [u64; FIXED_PARTS],
+    entries: [u64; M],
+}
+
+impl<const N: usize, const F: usize, const H: usize, const M: usize> Default
+    for StateImport<N, F, H, M>
+{
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport<N, F, H, M> {
+    /// The Check pass of a new import.
+    pub fn new() -> Self {
+        StateImport {
+            pass: ImportPass::Check,
+            next: Part::Header,
+            memory_len: 0,
+            finite: true,
+            wrote: false,
+            fixed: [0; FIXED_PARTS],
+            entries: [0; M],
+        }
     }
 
-    /// Every check of an import, keeping at most one part of the blob at a
-    /// time: each part is decoded in its own (not inlined) function, so the
-    /// stack holds one part's frame, never all of them at once.
-    #[inline(never)]
-    fn check_state(bytes: &[u8]) -> Result<(), StateError> {
-        let rest = Self::check_header(bytes)?;
-        let (config, rest) = take::<Config>(rest)?;
-        config.validate(M).map_err(StateError::InvalidConfig)?;
-        // `RetainedState` is `(params, (step, m, v))`: three parameter sets,
-        // checked one by one (the same bytes, the same errors).
-        let (params_finite, rest) = check_params::<F, H>(rest)?;
-        let (_step, rest) = take::<u32>(rest)?;
-        let (m_finite, rest) = check_params::<F, H>(rest)?;
-        let (v_finite, rest) = check_params::<F, H>(rest)?;
-        if !(params_finite && m_finite && v_finite) {
-            return Err(StateError::Corrupt(StatePart::Retained));
+    /// The Apply pass over the same blob, after a Check pass that finished.
+    /// (After anything else, the Apply pass refuses the first part.)
+    pub fn into_apply(self) -> Self {
+        let checked = self.pass == ImportPass::Check && self.next == Part::End;
+        StateImport {
+            pass: ImportPass::Apply,
+            next: if checked { Part::Header } else { Part::End },
+            memory_len: 0,
+            finite: true,
+            wrote: false,
+            ..self
         }
-        let (len, mut rest) = take::<u32>(rest)?;
-        let len = len as usize;
-        if len > M {
-            return Err(StateError::Corrupt(StatePart::Memory));
+    }
+
+    /// Which pass this is.
+    pub fn pass(&self) -> ImportPass {
+        self.pass
+    }
+
+    /// Whether this pass has read the whole blob.
+    pub fn complete(&self) -> bool {
+        self.next == Part::End
+    }
+
+    /// Whether this (Apply) pass has written into the adapter.
+    pub fn wrote(&self) -> bool {
+        self.wrote
+    }
+
+    /// Reads the whole blob `bytes`: every part, then [`Self::finish`].
+    pub fn run(
+        &mut self,
+        adapter: &mut Adapter<N, F, H, M>,
+        bytes: &[u8],
+    ) -> Result<(), StateError> {
+        let mut rest = bytes;
+        while !self.complete() {
+            match self.part(adapter, rest)? {
+                Some(used) => rest = rest.get(used..).unwrap_or(&[]),
+                // The blob ends inside a part.
+                None => return Err(StateError::Decode),
+            }
         }
-        for _ in 0..len {
-            rest = check_entry::<N, F>(rest)?;
-        }
-        let (oldest, rest) = take::<u16>(rest)?;
-        if !VerificationMemory::<N, F, M>::ring_well_formed(len, oldest) {
-            return Err(StateError::Corrupt(StatePart::Memory));
-        }
-        let rest = check_pending::<N, F>(rest)?;
-        let (_counters, rest) = take::<Counters>(rest)?;
         if !rest.is_empty() {
             return Err(StateError::TrailingBytes);
         }
+        self.finish(adapter)
+    }
+
+    /// After the blob's last byte: an error if a part is missing. Ending an
+    /// Apply pass, recomputes the memory's cached terms of `J(phi_t)`.
+    pub fn finish(&mut self, adapter: &mut Adapter<N, F, H, M>) -> Result<(), StateError> {
+        if !self.complete() {
+            return Err(StateError::Decode);
+        }
+        if self.pass == ImportPass::Apply {
+            adapter
+                .memory
+                .refresh_terms(&adapter.retained.params, adapter.config.alpha);
+        }
         Ok(())
     }
 
-    fn check_header(bytes: &[u8]) -> Result<&[u8], StateError> {
-        let (header, rest) = take::<StateHeader>(bytes)?;
-        if header.magic != STATE_MAGIC {
-            return Err(StateError::BadMagic);
+    /// Reads the next part from the front of `input`: `Some(bytes used)`,
+    /// or `None` when `input` holds only the beginning of the part (or is
+    /// empty). After the last part, any input is [`StateError::TrailingBytes`].
+    pub fn part(
+        &mut self,
+        adapter: &mut Adapter<N, F, H, M>,
+        input: &[u8],
+    ) -> Result<Option<usize>, StateError> {
+        let corrupt = |part| Err(StateError::Corrupt(part));
+        let part = self.next;
+        let used = match part {
+            Part::Header => {
+                self.read::<StateHeader>(input, |h, _| check_header::<N, F, H, M>(h), |_| {})?
+            }
+            Part::Config => self.read::<Config>(
+                input,
+                |c, _| c.validate(M).map_err(StateError::InvalidConfig),
+                |c| adapter.config = c,
+            )?,
+            Part::Params => self.read::<Params<F, H>>(
+                input,
+                |p, s| {
+                    s.finite &= p.is_finite();
+                    Ok(())
+                },
+                |p| adapter.retained.params = p,
+            )?,
+            Part::Step => self.read::<u32>(
+                input,
+                |_, _| Ok(()),
+                |t| adapter.retained.optimizer.step = t,
+            )?,
+            Part::FirstMoment => self.read::<Params<F, H>>(
+                input,
+                |p, s| {
+                    s.finite &= p.is_finite();
+                    Ok(())
+                },
+                |p| adapter.retained.optimizer.m = p,
+            )?,
+            Part::SecondMoment => self.read::<Params<F, H>>(
+                input,
+                |p, s| {
+                    s.finite &= p.is_finite();
+                    if s.finite {
+                        Ok(())
+                    } else {
+                        corrupt(StatePart::Retained)
+                    }
+                },
+                |p| adapter.retained.optimizer.v = p,
+            )?,
+            Part::MemoryLen => self.read::<u32>(
+                input,
+                |&len, s| match u16::try_from(len) {
+                    Ok(len) if usize::from(len) <= M => {
+                        s.memory_len = len;
+                        Ok(())
+                    }
+                    _ => corrupt(StatePart::Memory),
+                },
+                |_| adapter.memory.restore_begin(),
+            )?,
+            Part::Entry(_) => self.read::<MemoryEntry<N, F>>(
+                input,
+                |e, _| {
+                    if e.is_well_formed() {
+                        Ok(())
+                    } else {
+                        corrupt(StatePart::Memory)
+                    }
+                },
+                |e| adapter.memory.restore_entry(e),
+            )?,
+            Part::Oldest => self.read::<u16>(
+                input,
+                |&oldest, s| {
+                    if VerificationMemory::<N, F, M>::ring_well_formed(
+                        usize::from(s.memory_len),
+                        oldest,
+                    ) {
+                        Ok(())
+                    } else {
+                        corrupt(StatePart::Memory)
+                    }
+                },
+                |oldest| adapter.memory.restore_end(oldest),
+            )?,
+            Part::Pending => self.read::<Option<Vec<Candidate<F>, N>>>(
+                input,
+                |p, _| match p.as_deref() {
+                    Some(p) => validate_step::<N, F>(p)
+                        .map(|_| ())
+                        .map_err(|_| StateError::Corrupt(StatePart::Pending)),
+                    None => Ok(()),
+                },
+                |p| adapter.pending = p,
+            )?,
+            Part::Counters => {
+                self.read::<Counters>(input, |_, _| Ok(()), |c| adapter.counters = c)?
+            }
+            Part::End if input.is_empty() => None,
+            Part::End => return Err(StateError::TrailingBytes),
+        };
+        if used.is_some() {
+            self.next = match part {
+                Part::Header => Part::Config,
+                Part::Config => Part::Params,
+                Part::Params => Part::Step,
+                Part::Step => Part::FirstMoment,
+                Part::FirstMoment => Part::SecondMoment,
+                Part::SecondMoment => Part::MemoryLen,
+                Part::MemoryLen if self.memory_len > 0 => Part::Entry(0),
+                Part::MemoryLen => Part::Oldest,
+                Part::Entry(i) if i.saturating_add(1) < self.memory_len => Part::Entry(i + 1),
+                Part::Entry(_) => Part::Oldest,
+                Part::Oldest => Part::Pending,
+                Part::Pending => Part::Counters,
+                Part::Counters | Part::End => Part::End,
+            };
         }
-        if header.version != STATE_VERSION {
-            return Err(StateError::UnsupportedVersion {
-                found: header.version,
-            });
-        }
-        if header.numerics != crate::NUMERICS_VERSION {
-            return Err(StateError::NumericsMismatch {
-                found: header.numerics,
-                expected: crate::NUMERICS_VERSION,
-            });
-        }
-        if header.dims != Self::DIMS {
-            return Err(StateError::DimensionMismatch {
-                found: header.dims,
-                expected: Self::DIMS,
-            });
-        }
-        Ok(rest)
+        Ok(used)
     }
 
-    /// Decodes a blob that passed [`Self::check_state`] into `self`, part by
-    /// part (the field order of the `Adapter` serde derive), then refreshes
-    /// the memory's cached terms of `J(phi_t)`. The bytes decoded once
-    /// already, so no step here can fail; the errors are for the type system.
+    /// Decodes one part of type `T` from the front of `input`, checks it
+    /// (both passes), notes or compares its digest, and (Apply pass) hands
+    /// it to `apply`. Not inlined: the stack holds one part at a time.
     #[inline(never)]
-    fn apply_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
-        let rest = Self::check_header(bytes)?;
-        let (config, rest) = take::<Config>(rest)?;
-        self.config = config;
-        let retained = &mut self.retained;
-        let rest = take_into(&mut retained.params, rest)?;
-        let (step, rest) = take::<u32>(rest)?;
-        retained.optimizer.step = step;
-        let rest = take_into(&mut retained.optimizer.m, rest)?;
-        let rest = take_into(&mut retained.optimizer.v, rest)?;
-        let (len, mut rest) = take::<u32>(rest)?;
-        self.memory.restore_begin();
-        for _ in 0..len {
-            rest = restore_entry(&mut self.memory, rest)?;
+    fn read<'a, T: Deserialize<'a>>(
+        &mut self,
+        input: &'a [u8],
+        check: impl FnOnce(&T, &mut Self) -> Result<(), StateError>,
+        apply: impl FnOnce(T),
+    ) -> Result<Option<usize>, StateError> {
+        let (value, rest) = match postcard::take_from_bytes::<T>(input) {
+            Ok(x) => x,
+            Err(postcard::Error::DeserializeUnexpectedEnd) => return Ok(None),
+            Err(_) => return Err(StateError::Decode),
+        };
+        let used = input.len() - rest.len();
+        check(&value, self)?;
+        let digest = input
+            .get(..used)
+            .unwrap_or(&[])
+            .iter()
+            .fold(FNV_OFFSET, |h, &b| {
+                (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01B3)
+            });
+        let slot = match self.next {
+            Part::Entry(i) => self.entries.get_mut(usize::from(i)),
+            part => part.fixed_slot().and_then(|i| self.fixed.get_mut(i)),
+        };
+        let Some(slot) = slot else {
+            return Err(StateError::Decode);
+        };
+        match self.pass {
+            ImportPass::Check => *slot = digest,
+            ImportPass::Apply if *slot != digest => return Err(StateError::Changed),
+            ImportPass::Apply => {
+                self.wrote = true;
+                apply(value);
+            }
         }
-        let (oldest, rest) = take::<u16>(rest)?;
-        self.memory.restore_end(oldest);
-        let rest = take_into(&mut self.pending, rest)?;
-        let (counters, _) = take::<Counters>(rest)?;
-        self.counters = counters;
-        self.memory
-            .refresh_terms(&self.retained.params, self.config.alpha);
-        Ok(())
+        Ok(Some(used))
     }
 }
 
-/// Decodes one parameter set; whether all of it is finite.
-#[inline(never)]
-fn check_params<const F: usize, const H: usize>(bytes: &[u8]) -> Result<(bool, &[u8]), StateError> {
-    let (params, rest) = take::<Params<F, H>>(bytes)?;
-    Ok((params.is_finite(), rest))
-}
-
-/// Decodes and checks one memory entry.
-#[inline(never)]
-fn check_entry<const N: usize, const F: usize>(bytes: &[u8]) -> Result<&[u8], StateError> {
-    let (entry, rest) = take::<MemoryEntry<N, F>>(bytes)?;
-    if entry.is_well_formed() {
-        Ok(rest)
-    } else {
-        Err(StateError::Corrupt(StatePart::Memory))
+/// The largest part of a state blob: the bytes a chunked import must be able
+/// to hold at once (see [`StateImport`]).
+pub const fn state_part_len<const N: usize, const F: usize, const H: usize, const M: usize>(
+) -> usize {
+    const fn max(a: usize, b: usize) -> usize {
+        if a > b {
+            a
+        } else {
+            b
+        }
     }
+    max(
+        max(
+            max(StateHeader::POSTCARD_MAX_SIZE, Config::POSTCARD_MAX_SIZE),
+            max(Params::<F, H>::POSTCARD_MAX_SIZE, u32::POSTCARD_MAX_SIZE),
+        ),
+        max(
+            max(MemoryEntry::<N, F>::POSTCARD_MAX_SIZE, u16::POSTCARD_MAX_SIZE),
+            max(
+                <Option<Vec<Candidate<F>, N>> as MaxSize>::POSTCARD_MAX_SIZE,
+                Counters::POSTCARD_MAX_SIZE,
+            ),
+        ),
+    )
 }
 
-/// Decodes and checks the pending decision.
-#[inline(never)]
-fn check_pending<const N: usize, const F: usize>(bytes: &[u8]) -> Result<&[u8], StateError> {
-    let (pending, rest) = take::<Option<Vec<Candidate<F>, N>>>(bytes)?;
-    if let Some(p) = pending.as_deref() {
-        validate_step::<N, F>(p).map_err(|_| StateError::Corrupt(StatePart::Pending))?;
+fn check_header<const N: usize, const F: usize, const H: usize, const M: usize>(
+    header: &StateHeader,
+) -> Result<(), StateError> {
+    if header.magic != STATE_MAGIC {
+        return Err(StateError::BadMagic);
     }
-    Ok(rest)
-}
-
-/// Decodes one entry (checked already) onto the end of the memory.
-#[inline(never)]
-fn restore_entry<'a, const N: usize, const F: usize, const M: usize>(
-    memory: &mut VerificationMemory<N, F, M>,
-    bytes: &'a [u8],
-) -> Result<&'a [u8], StateError> {
-    let (entry, rest) = take::<MemoryEntry<N, F>>(bytes)?;
-    memory.restore_entry(entry);
-    Ok(rest)
-}
-
-/// Decodes a part (checked already) over `dst`.
-#[inline(never)]
-fn take_into<'a, T: Deserialize<'a>>(dst: &mut T, bytes: &'a [u8]) -> Result<&'a [u8], StateError> {
-    let (value, rest) = take::<T>(bytes)?;
-    *dst = value;
-    Ok(rest)
-}
-
-fn take<'a, T: Deserialize<'a>>(bytes: &'a [u8]) -> Result<(T, &'a [u8]), StateError> {
-    postcard::take_from_bytes::<T>(bytes).map_err(|_| StateError::Decode)
+    if header.version != STATE_VERSION {
+        return Err(StateError::UnsupportedVersion {
+            found: header.version,
+        });
+    }
+    if header.numerics != crate::NUMERICS_VERSION {
+        return Err(StateError::NumericsMismatch {
+            found: header.numerics,
+            expected: crate::NUMERICS_VERSION,
+        });
+    }
+    let expected = Adapter::<N, F, H, M>::DIMS;
+    if header.dims != expected {
+        return Err(StateError::DimensionMismatch {
+            found: header.dims,
+            expected,
+        });
+    }
+    Ok(())
 }
