@@ -40,12 +40,14 @@ fn main() {
     row::<{ rf::N }, { rf::F }, { rf::H }, { rf::M }>("reference");
     row::<{ fw::N }, { fw::F }, { fw::H }, { fw::M }>("firmware");
     println!(
-        "wire frames: reference request {} B, response {} B, state blob max {} B; firmware request {} B, response {} B, state blob max {} B",
+        "wire frames: reference request {} B, response {} B, state blob max {} B (PutState holds its largest part, {} B); firmware request {} B, response {} B, state blob max {} B (largest part {} B)",
         rf::RX,
         rf::TX,
         rf::STATE,
+        rf::STATE_PART,
         fw::RX,
         fw::TX,
         fw::STATE,
+        fw::STATE_PART,
     );
 }

@@ -164,7 +164,8 @@ pub mod profile {
             $(#[$doc])*
             pub mod $name {
                 use crate::wire::{
-                    request_frame_len, response_frame_len, state_blob_len, DeviceService,
+                    request_frame_len, response_frame_len, state_blob_len, state_part_len,
+                    DeviceService,
                 };
 
                 /// Candidates per step.
@@ -179,13 +180,16 @@ pub mod profile {
                 pub const RX: usize = request_frame_len::<N, F>();
                 /// Largest response frame (transmit buffer).
                 pub const TX: usize = response_frame_len::<N>();
-                /// Largest state blob (the `PutState` staging buffer).
+                /// Largest state blob (`GetState` / `PutState` transfer).
                 pub const STATE: usize = state_blob_len::<N, F, H, M>();
+                /// Largest part of a state blob: the service's import buffer
+                /// (`PutState` holds one part at a time, never the blob).
+                pub const STATE_PART: usize = state_part_len::<N, F, H, M>();
 
                 /// The adapter of this profile.
                 pub type Adapter = crate::Adapter<N, F, H, M>;
                 /// The device service of this profile, with its buffers.
-                pub type Service = DeviceService<N, F, H, M, RX, TX, STATE>;
+                pub type Service = DeviceService<N, F, H, M, RX, TX, STATE_PART>;
             }
         };
     }

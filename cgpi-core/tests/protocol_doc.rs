@@ -86,7 +86,7 @@ fn golden() -> Vec<(&'static str, Vec<u8>)> {
             rs(
                 Some(1),
                 ResponseBody::Info(Info {
-                    protocol: 2,
+                    protocol: PROTOCOL_VERSION,
                     numerics_version: 2,
                     firmware: [0, 1, 0],
                     dims: [8, 8, 8, 4, 32],
@@ -185,7 +185,13 @@ fn golden() -> Vec<(&'static str, Vec<u8>)> {
         ),
         (
             "error_unsupported_protocol",
-            herr(1, HandlerError::UnsupportedProtocol { device: 2, host: 1 }),
+            herr(
+                1,
+                HandlerError::UnsupportedProtocol {
+                    device: PROTOCOL_VERSION,
+                    host: 2,
+                },
+            ),
         ),
         (
             "error_too_many_candidates",
@@ -229,6 +235,14 @@ fn golden() -> Vec<(&'static str, Vec<u8>)> {
                 9,
                 HandlerError::Transfer(TransferError::OutOfOrder { expected: 192 }),
             ),
+        ),
+        (
+            "error_state_changed",
+            herr(12, HandlerError::State(StateError::Changed)),
+        ),
+        (
+            "error_transfer_interrupted",
+            herr(13, HandlerError::Transfer(TransferError::Interrupted)),
         ),
     ]
 }
@@ -345,4 +359,23 @@ fn sizes_stated_in_protocol_md_are_the_firmware_profile_s() {
     assert!(doc.contains(&format!(
         "# CGPI serial protocol, version {PROTOCOL_VERSION}"
     )));
+    let part = format!(
+        "{} bytes for the firmware profile and {} at the\nreference dimensions",
+        thousands(cgpi_core::wire::state_part_len::<8, 8, 8, 32>()),
+        thousands(cgpi_core::wire::state_part_len::<16, 16, 16, 64>()),
+    );
+    assert!(doc.contains(&part), "PROTOCOL.md must say: {part}");
+}
+
+/// `1362` as the document writes it, `1 362`.
+fn thousands(n: usize) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(' ');
+        }
+        out.push(c);
+    }
+    out
 }

@@ -5,7 +5,7 @@ mod common;
 
 use cgpi_core::wire::frame::{self, Frame};
 use cgpi_core::wire::*;
-use cgpi_core::{Adapter, Candidate, Config, DecideError, ObserveError, Outcome};
+use cgpi_core::{Adapter, Candidate, Config, DecideError, ObserveError, Outcome, StateError};
 use common::{random_outcome, random_step, Rng};
 
 const N: usize = 8;
@@ -14,7 +14,7 @@ const H: usize = 8;
 const M: usize = 32;
 const RX: usize = request_frame_len::<N, F>();
 const TX: usize = response_frame_len::<N>();
-const S: usize = state_blob_len::<N, F, H, M>();
+const S: usize = state_part_len::<N, F, H, M>();
 type Service = DeviceService<N, F, H, M, RX, TX, S>;
 
 /// Bitwise CRC-32/ISO-HDLC, independent of the `crc` crate.
@@ -553,11 +553,37 @@ fn state_transfer_round_trips_in_chunks() {
         Some(HandlerError::Transfer(TransferError::BadOffset { .. }))
     ));
 
-    // PutState into a fresh device imports it.
+    // PutState into a fresh device: the blob twice, a check pass and then
+    // an apply pass (PROTOCOL.md §7).
     let mut other = Service::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
     open_session(&mut other, 1);
     let before = other.adapter().digest();
     let total = blob.len() as u32;
+    // Every chunk of one pass over `bytes`, announcing `total`.
+    let pass = |svc: &mut Service, seq: &mut u32, bytes: &[u8], total: u32| {
+        bytes
+            .chunks(STATE_CHUNK)
+            .enumerate()
+            .map(|(i, part)| {
+                *seq += 1;
+                let chunk = heapless::Vec::from_slice(part).unwrap();
+                call(
+                    svc,
+                    &req(
+                        *seq,
+                        RequestBody::PutState {
+                            offset: (i * STATE_CHUNK) as u32,
+                            total,
+                            chunk,
+                        },
+                    ),
+                )
+                .body
+            })
+            .collect::<Vec<_>>()
+    };
+    let acks = |n: usize| vec![ResponseBody::Ack; n];
+    let chunks = blob.len().div_ceil(STATE_CHUNK);
     // Out of order first: refused, nothing changes.
     seq += 1;
     let chunk = heapless::Vec::from_slice(&blob[..STATE_CHUNK]).unwrap();
@@ -578,50 +604,84 @@ fn state_transfer_round_trips_in_chunks() {
             expected: 0
         }))
     );
-    // A corrupt blob (bad magic) is refused at the end, nothing changes.
+    // A bad magic is refused at the first chunk (the header is checked as
+    // soon as it has arrived); the next chunk is out of order; nothing changes.
     let mut bad = blob.clone();
     bad[0] = b'X';
-    for (i, part) in bad.chunks(STATE_CHUNK).enumerate() {
-        seq += 1;
-        let chunk = heapless::Vec::from_slice(part).unwrap();
-        let r = call(
-            &mut other,
-            &req(
-                seq,
-                RequestBody::PutState {
-                    offset: (i * STATE_CHUNK) as u32,
-                    total,
-                    chunk,
-                },
-            ),
-        );
-        if (i + 1) * STATE_CHUNK >= bad.len() {
-            assert!(
-                matches!(handler_error(&r), Some(HandlerError::State(_))),
-                "{r:?}"
-            );
-        } else {
-            assert_eq!(r.body, ResponseBody::Ack);
-        }
-    }
+    let r = pass(&mut other, &mut seq, &bad[..2 * STATE_CHUNK], total);
+    assert_eq!(
+        r[0],
+        ResponseBody::Error(WireError::Handler(HandlerError::State(
+            StateError::BadMagic
+        )))
+    );
+    assert_eq!(
+        r[1],
+        ResponseBody::Error(WireError::Handler(HandlerError::Transfer(
+            TransferError::OutOfOrder { expected: 0 }
+        )))
+    );
     assert_eq!(other.adapter().digest(), before);
-    for (i, part) in blob.chunks(STATE_CHUNK).enumerate() {
-        seq += 1;
-        let chunk = heapless::Vec::from_slice(part).unwrap();
-        let r = call(
-            &mut other,
-            &req(
-                seq,
-                RequestBody::PutState {
-                    offset: (i * STATE_CHUNK) as u32,
-                    total,
-                    chunk,
-                },
-            ),
-        );
-        assert_eq!(r.body, ResponseBody::Ack);
-    }
+    // A byte too many is refused at the end of the check pass; nothing changes.
+    let mut long = blob.clone();
+    long.push(0);
+    let r = pass(&mut other, &mut seq, &long, total + 1);
+    assert_eq!(r[..r.len() - 1], acks(r.len() - 1)[..]);
+    assert_eq!(
+        r[r.len() - 1],
+        ResponseBody::Error(WireError::Handler(HandlerError::State(
+            StateError::TrailingBytes
+        )))
+    );
+    assert_eq!(other.adapter().digest(), before);
+    // The check pass changes nothing; the apply pass imports the blob.
+    assert_eq!(pass(&mut other, &mut seq, &blob, total), acks(chunks));
+    assert_eq!(other.adapter().digest(), before);
+    assert_eq!(pass(&mut other, &mut seq, &blob, total), acks(chunks));
     assert_eq!(other.adapter().digest(), src.digest());
+    // An apply pass whose bytes differ from the checked ones is refused at
+    // the part that differs (here the last), before that part is written,
+    // and leaves the adapter holding part of a blob: it computes nothing
+    // until it is whole again.
+    assert_eq!(pass(&mut other, &mut seq, &blob, total), acks(chunks));
+    let mut changed = blob.clone();
+    *changed.last_mut().unwrap() ^= 1;
+    let r = pass(&mut other, &mut seq, &changed, total);
+    assert_eq!(r[..chunks - 1], acks(chunks - 1)[..]);
+    assert_eq!(
+        r[chunks - 1],
+        ResponseBody::Error(WireError::Handler(HandlerError::State(StateError::Changed)))
+    );
+    let interrupted = Some(HandlerError::Transfer(TransferError::Interrupted));
+    for body in [
+        RequestBody::GetState { offset: 0 },
+        RequestBody::BeginEpisode,
+        RequestBody::Observe(Outcome::stopped(0)),
+    ] {
+        seq += 1;
+        assert_eq!(
+            handler_error(&call(&mut other, &req(seq, body))),
+            interrupted
+        );
+    }
+    // A check pass alone does not make it whole; the apply pass does.
+    assert_eq!(pass(&mut other, &mut seq, &blob, total), acks(chunks));
+    seq += 1;
+    assert_eq!(
+        handler_error(&call(
+            &mut other,
+            &req(seq, RequestBody::GetState { offset: 0 })
+        )),
+        interrupted
+    );
+    assert_eq!(pass(&mut other, &mut seq, &blob, total), acks(chunks));
+    assert_eq!(other.adapter().digest(), src.digest());
+    seq += 1;
+    assert!(matches!(
+        call(&mut other, &req(seq, RequestBody::GetState { offset: 0 })).body,
+        ResponseBody::StateChunk { .. }
+    ));
+    // A chunk that overruns the announced total is refused.
     seq += 1;
     let r = call(
         &mut other,
@@ -629,15 +689,16 @@ fn state_transfer_round_trips_in_chunks() {
             seq,
             RequestBody::PutState {
                 offset: 0,
-                total: S as u32 + 1,
-                chunk: heapless::Vec::new(),
+                total: 3,
+                chunk: heapless::Vec::from_slice(&blob[..4]).unwrap(),
             },
         ),
     );
-    assert!(matches!(
+    assert_eq!(
         handler_error(&r),
-        Some(HandlerError::Transfer(TransferError::TooLarge { .. }))
-    ));
+        Some(HandlerError::Transfer(TransferError::Inconsistent))
+    );
+    assert_eq!(other.adapter().digest(), src.digest());
     // Reset returns to phi0 under the same configuration.
     seq += 1;
     assert_eq!(
@@ -859,7 +920,7 @@ fn max_request_frame_is_exactly_what_the_device_accepts() {
     let max = info.max_request_frame as usize;
     assert_eq!(max, RX);
     assert_eq!(info.numerics_version, cgpi_core::NUMERICS_VERSION);
-    assert_eq!(info.protocol, 2);
+    assert_eq!(info.protocol, 3);
     // Non-zero garbage of exactly `max` bytes with the delimiter: read (and
     // refused as a COBS or CRC error), not Oversize; one more byte: Oversize.
     for (len, oversize) in [(max, false), (max + 1, true)] {

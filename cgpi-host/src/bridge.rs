@@ -46,11 +46,11 @@ pub const M: usize = cgpi_core::profile::firmware::M;
 pub const RX: usize = wire::request_frame_len::<N, F>();
 /// Transmit buffer of the virtual device (the largest response frame).
 pub const TX: usize = wire::response_frame_len::<N>();
-/// State staging buffer of the virtual device (the largest state blob).
-pub const STATE: usize = wire::state_blob_len::<N, F, H, M>();
+/// Largest part of a state blob (the service's `PutState` import buffer).
+pub const STATE_PART: usize = wire::state_part_len::<N, F, H, M>();
 
 /// The device service of `--virtual`: the firmware's, in this process.
-pub type VirtualService = DeviceService<N, F, H, M, RX, TX, STATE>;
+pub type VirtualService = DeviceService<N, F, H, M, RX, TX, STATE_PART>;
 /// The transport of `--virtual`.
 pub type VirtualTransport = InProcess;
 /// The engine of `--virtual`.

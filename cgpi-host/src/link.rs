@@ -487,27 +487,32 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
         ))
     }
 
-    /// Uploads a state blob in `PutState` chunks.
+    /// Uploads a state blob in `PutState` chunks, twice (PROTOCOL.md §7):
+    /// the device checks the first pass and writes the second into its
+    /// adapter, so a blob it refuses leaves its state as it was.
     pub fn put_state(&mut self, blob: &[u8]) -> Result<(), LinkError> {
         let total = blob.len() as u32;
-        let mut offset = 0usize;
-        loop {
-            let end = (offset + STATE_CHUNK).min(blob.len());
-            let chunk = heapless::Vec::from_slice(&blob[offset..end])
-                .map_err(|_| LinkError::UnexpectedResponse("chunk".into()))?;
-            self.ack(RequestBody::PutState {
-                offset: offset as u32,
-                total,
-                chunk,
-            })?;
-            offset = end;
-            if offset >= blob.len() {
-                if let Ok(config) = crate::engine::config_of_blob(blob) {
-                    self.config_changed(&config);
+        for _pass in 0..2 {
+            let mut offset = 0usize;
+            loop {
+                let end = (offset + STATE_CHUNK).min(blob.len());
+                let chunk = heapless::Vec::from_slice(blob.get(offset..end).unwrap_or(&[]))
+                    .map_err(|_| LinkError::UnexpectedResponse("chunk".into()))?;
+                self.ack(RequestBody::PutState {
+                    offset: offset as u32,
+                    total,
+                    chunk,
+                })?;
+                offset = end;
+                if offset >= blob.len() {
+                    break;
                 }
-                return Ok(());
             }
         }
+        if let Ok(config) = crate::engine::config_of_blob(blob) {
+            self.config_changed(&config);
+        }
+        Ok(())
     }
 }
 

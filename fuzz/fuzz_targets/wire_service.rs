@@ -15,7 +15,7 @@ const H: usize = 8;
 const M: usize = 32;
 const RX: usize = request_frame_len::<N, F>();
 const TX: usize = response_frame_len::<N>();
-const S: usize = state_blob_len::<N, F, H, M>();
+const S: usize = state_part_len::<N, F, H, M>();
 
 fuzz_target!(|data: &[u8]| {
     let Ok(adapter) = Adapter::<N, F, H, M>::new(Config::default()) else {

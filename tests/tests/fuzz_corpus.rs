@@ -111,7 +111,7 @@ type Service = cgpi_core::wire::DeviceService<
     32,
     { request_frame_len::<8, 8>() },
     { cgpi_core::wire::response_frame_len::<8>() },
-    { cgpi_core::wire::state_blob_len::<8, 8, 8, 32>() },
+    { cgpi_core::wire::state_part_len::<8, 8, 8, 32>() },
 >;
 
 fn fresh_service() -> Box<Service> {

@@ -20,7 +20,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use cgpi_core::wire::{
-    frame, request_frame_len, response_frame_len, state_blob_len, DeviceService, Request,
+    frame, request_frame_len, response_frame_len, state_part_len, DeviceService, Request,
     RequestBody, PROTOCOL_VERSION,
 };
 use cgpi_core::{Adapter, Candidate, Outcome};
@@ -34,7 +34,7 @@ const M: usize = 32;
 type Fw = Adapter<N, F, H, M>;
 const RX: usize = request_frame_len::<N, F>();
 const TX: usize = response_frame_len::<N>();
-const S: usize = state_blob_len::<N, F, H, M>();
+const S: usize = state_part_len::<N, F, H, M>();
 const STEPS: u32 = 48;
 const SEED: u64 = 0xC6_0001;
 

@@ -1,4 +1,4 @@
-//! The request and response messages of protocol version 2.
+//! The request and response messages of protocol version 3.
 //!
 //! Owns: the message types and error codes shared by the device service and
 //! every host client. Must not touch: behaviour; the service decides what a
@@ -18,7 +18,10 @@ use crate::step::{Candidate, DecideError, ObserveError, Outcome};
 ///
 /// 2: `Info` carries `numerics_version`; `max_request_frame` is exactly the
 /// longest frame accepted; no answer to an unverified frame names a `seq`.
-pub const PROTOCOL_VERSION: u16 = 2;
+///
+/// 3: `PutState` sends the blob twice, a check pass and then an apply pass
+/// (the device holds one part of the blob at a time, never all of it).
+pub const PROTOCOL_VERSION: u16 = 3;
 
 /// State bytes carried by one `GetState` / `PutState` frame.
 pub const STATE_CHUNK: usize = 192;
@@ -48,8 +51,10 @@ pub enum RequestBody<const N: usize, const F: usize> {
     Observe(Outcome),
     /// 5: the state blob's bytes from `offset` (`StateChunk`).
     GetState { offset: u32 },
-    /// 6: part of a state blob of `total` bytes, in order from offset 0;
-    /// the last chunk imports it (`Ack`).
+    /// 6: part of a state blob of `total` bytes, in order from offset 0,
+    /// all of it twice: the first pass is checked, the second (offset 0
+    /// again, the same bytes) is written into the adapter; its last chunk's
+    /// `Ack` means imported (PROTOCOL.md §7).
     PutState {
         offset: u32,
         total: u32,
@@ -167,12 +172,18 @@ pub enum LinkError {
 pub enum TransferError {
     /// A chunk did not start where the previous one ended.
     OutOfOrder { expected: u32 },
-    /// The announced blob does not fit the device's staging buffer.
+    /// Protocol 2 only (its device staged the whole blob): the blob did not
+    /// fit the staging buffer. A protocol-3 device never sends it.
     TooLarge { capacity: u32 },
     /// `total` changed during a transfer, or chunks overran it.
     Inconsistent,
     /// `GetState` past the end of the blob.
     BadOffset { total: u32 },
+    /// The adapter holds part of a state blob: the second `PutState` pass
+    /// stopped before its last chunk. `BeginEpisode`, `Decide`, `Observe`
+    /// and `GetState` are refused until a whole `PutState` (both passes),
+    /// `Configure` or `Reset`.
+    Interrupted,
 }
 
 /// Errors of the request handler: the frame was fine, the request was not.

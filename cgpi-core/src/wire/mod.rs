@@ -28,6 +28,7 @@ pub mod frame;
 pub mod message;
 pub mod service;
 
+pub use crate::state::state_part_len;
 pub use frame::{FrameAccumulator, CRC};
 pub use message::{
     ErrorKind, HandlerError, Info, LinkError, Request, RequestBody, Response, ResponseBody, Stats,

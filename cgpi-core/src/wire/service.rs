@@ -1,13 +1,15 @@
 //! The device side of the protocol: bytes in, response frames out.
 //!
 //! Owns: the adapter a device serves, the receive accumulator, the response
-//! cache for repeated sequence numbers, the state-transfer staging buffer and
-//! the device counters. The firmware runs it on a UART; host tests run it
+//! cache for repeated sequence numbers, the state transfer in progress (a
+//! two-pass [`StateImport`] and the bytes of one part of the blob) and the
+//! device counters. The firmware runs it on a UART; host tests run it
 //! in process. Must not touch: any I/O. It never panics and answers every
 //! frame it can delimit, good or bad.
 //!
 //! Capacities are const parameters so that nothing is allocated: `RX` bytes
-//! for a request frame, `TX` for a response frame, `S` for a state blob.
+//! for a request frame, `TX` for a response frame, `S` for the largest part
+//! of a state blob ([`state_part_len`]; never the whole blob).
 //! [`DeviceService::new`] refuses at compile time buffers smaller than the
 //! message types' maximum sizes.
 
@@ -19,7 +21,7 @@ use super::frame::{self, max_frame_len, Frame, FrameAccumulator};
 use super::message::*;
 use crate::adapter::Adapter;
 use crate::config::Config;
-use crate::state::{fnv1a, StateHeader};
+use crate::state::{fnv1a, state_part_len, ImportPass, StateHeader, StateImport};
 use crate::step::{DecideError, ObserveError};
 
 /// Largest request frame for capacities `N`, `F`.
@@ -85,6 +87,52 @@ impl Flavor for Window {
     }
 }
 
+/// A `PutState` transfer: two passes over the same blob (PROTOCOL.md §7).
+struct Transfer<const N: usize, const F: usize, const H: usize, const M: usize, const S: usize> {
+    import: StateImport<N, F, H, M>,
+    /// The unread bytes: the beginning of the next part.
+    part: Vec<u8, S>,
+    total: u32,
+    received: u32,
+    /// Chunks are being received (the import's pass says which).
+    active: bool,
+    /// A Check pass of `total` bytes finished: offset 0 begins its Apply pass.
+    checked: bool,
+    /// An Apply pass wrote into the adapter and did not finish: the adapter
+    /// holds part of a blob, and the service computes nothing on it.
+    torn: bool,
+}
+
+impl<const N: usize, const F: usize, const H: usize, const M: usize, const S: usize>
+    Transfer<N, F, H, M, S>
+{
+    fn new() -> Self {
+        Transfer {
+            import: StateImport::new(),
+            part: Vec::new(),
+            total: 0,
+            received: 0,
+            active: false,
+            checked: false,
+            torn: false,
+        }
+    }
+
+    /// Whether the adapter holds part of a blob: an Apply pass has written
+    /// into it and not finished (it may still be receiving chunks).
+    fn torn(&self) -> bool {
+        self.torn || (self.active && self.import.wrote())
+    }
+
+    /// Ends the transfer; the adapter is whole again only if `whole`.
+    fn stop(&mut self, whole: bool) {
+        self.torn = !whole && self.torn();
+        self.active = false;
+        self.checked = false;
+        self.part.clear();
+    }
+}
+
 /// Everything but the receive buffer, so that a frame borrowed from the
 /// accumulator can be handled while the rest is mutated.
 struct Handler<
@@ -107,8 +155,7 @@ struct Handler<
     /// `Scores` or `StateChunk`, so smaller than `TX`). The postcard bytes
     /// of every response are written to the receive buffer first.
     out: [u8; UNCACHED_FRAME_LEN],
-    staging: Vec<u8, S>,
-    staging_total: u32,
+    transfer: Transfer<N, F, H, M, S>,
     /// A `Hello` was answered since boot (see [`HandlerError::NoSession`]).
     session: bool,
     /// Reported in `Info::boot`.
@@ -153,8 +200,8 @@ impl<
             "RX is smaller than the largest response payload (its encoding scratch)"
         );
         assert!(
-            S >= state_blob_len::<N, F, H, M>(),
-            "S is smaller than the largest state blob"
+            S >= state_part_len::<N, F, H, M>(),
+            "S is smaller than the largest part of a state blob"
         );
     };
 
@@ -172,8 +219,7 @@ impl<
                 cache: [0; TX],
                 cache_len: 0,
                 out: [0; UNCACHED_FRAME_LEN],
-                staging: Vec::new(),
-                staging_total: 0,
+                transfer: Transfer::new(),
                 session: false,
                 boot: 0,
             },
@@ -380,7 +426,7 @@ impl<
     fn fresh(&mut self, config: Config) -> ResponseBody<N> {
         match self.adapter.reconfigure(config) {
             Ok(()) => {
-                self.staging.clear();
+                self.transfer.stop(true);
                 ResponseBody::Ack
             }
             Err(e) => ResponseBody::Error(WireError::Handler(HandlerError::Config(e))),
@@ -394,6 +440,19 @@ impl<
     /// (issue 8: the serving stack is part of the firmware's RAM budget).
     fn dispatch(&mut self, body: &RequestBody<N, F>) -> ResponseBody<N> {
         let handler_error = |e| ResponseBody::Error(WireError::Handler(e));
+        // An adapter that holds part of a blob (an Apply pass that stopped)
+        // computes nothing until it is whole again.
+        if self.transfer.torn()
+            && matches!(
+                body,
+                RequestBody::BeginEpisode
+                    | RequestBody::Decide(_)
+                    | RequestBody::Observe(_)
+                    | RequestBody::GetState { .. }
+            )
+        {
+            return handler_error(HandlerError::Transfer(TransferError::Interrupted));
+        }
         match body {
             RequestBody::Hello { protocol } if *protocol == PROTOCOL_VERSION => {
                 self.session = true;
@@ -468,37 +527,95 @@ impl<
         }
     }
 
+    /// `PutState`: the chunks of a blob, in order, twice (PROTOCOL.md §7).
+    /// The first pass checks the blob ([`ImportPass::Check`]); offset 0
+    /// after a finished check of the same `total` begins the second pass,
+    /// which writes it into the adapter ([`ImportPass::Apply`]). Offset 0
+    /// at any other time begins a first pass.
     #[inline(never)]
     fn put_state(&mut self, offset: u32, total: u32, chunk: &[u8]) -> ResponseBody<N> {
         let transfer = |e| ResponseBody::Error(WireError::Handler(HandlerError::Transfer(e)));
-        if total as usize > S {
-            return transfer(TransferError::TooLarge { capacity: S as u32 });
-        }
+        let t = &mut self.transfer;
         if offset == 0 {
-            self.staging.clear();
-            self.staging_total = total;
+            let apply = t.checked && total == t.total;
+            t.stop(false);
+            let import = core::mem::take(&mut t.import);
+            t.import = if apply {
+                import.into_apply()
+            } else {
+                StateImport::new()
+            };
+            t.total = total;
+            t.received = 0;
+            t.active = true;
         }
-        if offset as usize != self.staging.len() {
+        if !t.active {
+            return transfer(TransferError::OutOfOrder { expected: 0 });
+        }
+        if offset != t.received {
             return transfer(TransferError::OutOfOrder {
-                expected: self.staging.len() as u32,
+                expected: t.received,
             });
         }
-        if total != self.staging_total || self.staging.len() + chunk.len() > total as usize {
-            self.staging.clear();
+        if total != t.total || chunk.len() > (total - t.received) as usize {
+            t.stop(false);
             return transfer(TransferError::Inconsistent);
         }
-        if self.staging.extend_from_slice(chunk).is_err() {
-            self.staging.clear();
-            return transfer(TransferError::Inconsistent);
+        if let Err(e) = Self::feed(t, &mut self.adapter, chunk) {
+            t.stop(false);
+            return ResponseBody::Error(WireError::Handler(HandlerError::State(e)));
         }
-        if self.staging.len() < total as usize {
+        t.received += chunk.len() as u32;
+        if t.received < total {
             return ResponseBody::Ack;
         }
-        let result = self.adapter.import_state(&self.staging);
-        self.staging.clear();
-        match result {
-            Ok(()) => ResponseBody::Ack,
-            Err(e) => ResponseBody::Error(WireError::Handler(HandlerError::State(e))),
+        let ended = if t.part.is_empty() {
+            t.import.finish(&mut self.adapter)
+        } else {
+            Err(crate::state::StateError::TrailingBytes)
+        };
+        match ended {
+            Ok(()) if t.import.pass() == ImportPass::Check => {
+                t.active = false;
+                t.checked = true;
+                ResponseBody::Ack
+            }
+            Ok(()) => {
+                t.stop(true);
+                ResponseBody::Ack
+            }
+            Err(e) => {
+                t.stop(false);
+                ResponseBody::Error(WireError::Handler(HandlerError::State(e)))
+            }
+        }
+    }
+
+    /// Reads `chunk` into the import: every part it completes, keeping the
+    /// beginning of the next one.
+    fn feed(
+        t: &mut Transfer<N, F, H, M, S>,
+        adapter: &mut Adapter<N, F, H, M>,
+        mut chunk: &[u8],
+    ) -> Result<(), crate::state::StateError> {
+        loop {
+            let room = S - t.part.len();
+            let (now, later) = chunk.split_at(room.min(chunk.len()));
+            // Cannot fail: `now` fits the room left.
+            let _ = t.part.extend_from_slice(now);
+            chunk = later;
+            while let Some(used) = t.import.part(adapter, &t.part)? {
+                let len = t.part.len();
+                t.part.copy_within(used.min(len)..len, 0);
+                t.part.truncate(len - used.min(len));
+            }
+            if chunk.is_empty() {
+                return Ok(());
+            }
+            if t.part.len() == S {
+                // No valid part is longer than `S` (checked at compile time).
+                return Err(crate::state::StateError::Decode);
+            }
         }
     }
 }
