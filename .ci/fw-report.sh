@@ -16,14 +16,21 @@ size "$dir/release/cgpi-fw"
 cp "$dir/release/cgpi-fw" "$dir/release/cgpi-fw-nucleo"
 
 echo
+echo "== Nucleo-F446RE serving the reference profile (16/16/16/64): size of cgpi-fw"
+dir=$(bash .ci/fw-build.sh fw --release --no-default-features --features "board-nucleo-f446re profile-reference" --bin cgpi-fw 2>/dev/null | tail -n 1)
+size -A "$dir/release/cgpi-fw" | grep -E '^(\.vector_table|\.text|\.rodata|\.data|\.bss|\.uninit|section)'
+size "$dir/release/cgpi-fw"
+cp "$dir/release/cgpi-fw" "$dir/release/cgpi-fw-nucleo-reference"
+
+echo
 echo "== QEMU mps2-an386: size of cgpi-fw"
 dir=$(bash .ci/fw-build.sh fw --release 2>/dev/null | tail -n 1)
 size -A "$dir/release/cgpi-fw" | grep -E '^(\.vector_table|\.text|\.rodata|\.data|\.bss|\.uninit|section)'
 size "$dir/release/cgpi-fw"
 
 echo
-echo "== RAM of the serving firmware: static + painted stack (tests/tests/firmware_bench.rs)"
-CGPI_FW_DIR="$dir/release" cargo test -q -p cgpi-tests --test firmware_bench ram_budget -- \
+echo "== RAM of the serving firmware, both boards and the reference profile: static + painted stack (tests/tests/firmware_bench.rs)"
+CGPI_FW_DIR="$dir/release" cargo test -q -p cgpi-tests --test firmware_bench fits -- \
   --nocapture --test-threads 1 2>&1 | grep -oE "serving firmware.*|panicked.*|FAILED.*" || true
 
 echo

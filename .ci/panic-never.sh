@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Proof that no panic path survives optimisation in the firmware (issue 9).
 #
-#   .ci/panic-never.sh board-qemu | board-nucleo-f446re
+#   .ci/panic-never.sh board-qemu | board-nucleo-f446re | "board-nucleo-f446re profile-reference"
 #
 # Builds `cgpi-fw` (release) with the `panic-never` feature, whose panic
 # handler calls an undefined symbol: a build in which any panic path

@@ -29,14 +29,20 @@ nucdir=$(bash .ci/fw-build.sh fw --release --no-default-features --features boar
 # test runs this image on QEMU's netduinoplus2 (tests/src/board.rs).
 cp "$nucdir/release/cgpi-fw" "$nucdir/release/cgpi-fw-nucleo"
 
-step "panic-never: no panic path survives optimisation in the firmware (both boards)"
+step "firmware for the Nucleo-F446RE serving the reference profile, 16/16/16/64 (compile and link)"
+refdir=$(bash .ci/fw-build.sh fw --release --no-default-features --features "board-nucleo-f446re profile-reference" --bin cgpi-fw | tail -n 1)
+# Kept aside too: tests/tests/firmware_bench.rs measures its RAM on netduinoplus2.
+cp "$refdir/release/cgpi-fw" "$refdir/release/cgpi-fw-nucleo-reference"
+
+step "panic-never: no panic path survives optimisation in the firmware (both boards, and the reference profile)"
 bash .ci/panic-never.sh board-qemu
 bash .ci/panic-never.sh board-nucleo-f446re
+bash .ci/panic-never.sh "board-nucleo-f446re profile-reference"
 
 step "cargo clippy -D warnings on the firmware (both boards)"
 # Lints are checked for the host target (the firmware's code is the same;
 # clippy is not shipped with the build-std toolchain of .ci/fw-build.sh).
-for board in board-qemu board-nucleo-f446re; do
+for board in board-qemu board-nucleo-f446re "board-nucleo-f446re profile-reference"; do
   (cd cgpi-fw && cargo clippy --target x86_64-unknown-linux-gnu --target-dir target/clippy-host \
       --no-default-features --features "$board" --bins --lib -- -D warnings)
 done

@@ -34,39 +34,44 @@ pub const FIRMWARE_VERSION: [u16; 3] = [0, 1, 0];
 
 /// Dimensions and buffer sizes of the served adapter.
 ///
-/// Only the firmware profile is served. The reference profile (16/16/16/64)
-/// does not fit the Nucleo-F446RE's 120 KiB budget with an atomic
-/// `PutState`, measured by building this crate with the reference
-/// dimensions for the QEMU board and serving it the 400-step stream,
-/// `GetState` and `PutState` (issue 8): `.bss` 152 600 B (adapter 75 984 B,
-/// `PutState` staging 75 049 B, receive/response buffers) + `.uninit` 12 B
-/// + serving stack 21 936 B (the frame of `observe` alone 16 384 B) = 174 548 B, 175 588
-/// B with the Nucleo's receive ring, against 122 880 B. Without the staging
-/// buffer it would be about 100 500 B. A blob that fails validation must
-/// leave the running adapter bit-identical, so the new state has to be held
-/// somewhere until its last byte is checked: dropping the staging buffer
-/// needs a protocol change (a validate pass, then a commit pass of the same
-/// chunks checked against the first pass's per-chunk CRCs, with a device
-/// phase for an interrupted commit) or staging in flash (which QEMU's
-/// netduinoplus2 does not emulate: its flash interface is unimplemented).
+/// The firmware profile (8/8/8/32) by default; with the `profile-reference`
+/// feature, the reference profile (16/16/16/64, the paper's size) for parts
+/// with 128 KiB of RAM. Either way the service holds one adapter and one
+/// part of a state blob (`PutState` reads the blob in two passes, PROTOCOL.md
+/// §7), never a second copy of the state: measured on QEMU's netduinoplus2
+/// (`tests/tests/firmware_bench.rs`), the reference profile on the
+/// Nucleo-F446RE image needs about 100 KiB, within its 120 KiB budget
+/// (issue 8). Staging the whole incoming blob, as protocol 2 did, took
+/// 75 049 B more and did not fit (174 548 B measured).
 pub mod profile {
-    use cgpi_core::wire::{request_frame_len, response_frame_len, state_blob_len, DeviceService};
+    use cgpi_core::wire::{
+        request_frame_len, response_frame_len, state_blob_len, state_part_len, DeviceService,
+    };
     use cgpi_core::Adapter;
 
-    /// The firmware profile (`cgpi_core::profile::FirmwareAdapter`).
-    pub const N: usize = cgpi_core::profile::firmware::N;
-    pub const F: usize = cgpi_core::profile::firmware::F;
-    pub const H: usize = cgpi_core::profile::firmware::H;
-    pub const M: usize = cgpi_core::profile::firmware::M;
+    #[cfg(not(feature = "profile-reference"))]
+    use cgpi_core::profile::firmware as served;
+    #[cfg(feature = "profile-reference")]
+    use cgpi_core::profile::reference as served;
+
+    /// The served profile's dimensions (`cgpi_core::profile`).
+    pub const N: usize = served::N;
+    pub const F: usize = served::F;
+    pub const H: usize = served::H;
+    pub const M: usize = served::M;
     /// Largest request frame.
     pub const RX: usize = request_frame_len::<N, F>();
     /// Largest response frame.
     pub const TX: usize = response_frame_len::<N>();
-    /// Largest state blob (the `PutState` staging buffer).
+    /// Largest state blob (the benchmark's `GetState` / `PutState` round trip).
     pub const STATE: usize = state_blob_len::<N, F, H, M>();
+    /// Largest part of a state blob: the service's `PutState` import buffer.
+    pub const STATE_PART: usize = state_part_len::<N, F, H, M>();
 
+    /// The adapter the firmware serves.
     pub type FirmwareAdapter = Adapter<N, F, H, M>;
-    pub type FirmwareService = DeviceService<N, F, H, M, RX, TX, STATE>;
+    /// The device service the firmware runs, with its buffers.
+    pub type FirmwareService = DeviceService<N, F, H, M, RX, TX, STATE_PART>;
 }
 
 /// Creates the device service in `.bss`, once. Not inlined, so the

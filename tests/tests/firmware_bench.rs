@@ -1,9 +1,10 @@
 //! The on-device benchmark under QEMU (`-icount shift=0`): the Cortex-M4F
 //! must end the synthetic stream in exactly the state the host reaches, for
 //! the firmware and the reference profiles, having exercised every
-//! rollback reason. And the RAM of the serving firmware on both boards:
-//! the real `cgpi-fw` images, served over their UART, their painted stack
-//! read back through the QEMU monitor.
+//! rollback reason. And the RAM of the serving firmware on both boards, and
+//! of the Nucleo image that serves the reference profile: the real `cgpi-fw`
+//! images, served over their UART, their painted stack read back through
+//! the QEMU monitor.
 
 use std::path::Path;
 use std::process::Command;
@@ -29,9 +30,14 @@ mod budget {
     /// painted stack high-water of the same image after boot and serving
     /// (session, steps, Stats, GetState, PutState, refused input), read
     /// through the QEMU monitor, on both boards. Target (met) 32 768.
-    /// Measured: QEMU board 23 252 + 6 492 = 29 744; Nucleo-F446RE (1 KiB
-    /// receive ring) 24 292 + 6 508 = 30 800.
+    /// Measured (protocol 3, no `PutState` staging): QEMU board 13 036 +
+    /// 6 620 = 19 656; Nucleo-F446RE (1 KiB receive ring) 14 076 + 6 636 =
+    /// 20 712.
     pub const FIRMWARE_RAM: u64 = 32_768;
+    /// The reference profile's RAM on the Nucleo-F446RE image, measured the
+    /// same way. Target (met) 120 KiB, so that it fits a 128 KiB part.
+    /// Measured: 80 588 + 22 040 = 102 628.
+    pub const REFERENCE_NUCLEO_RAM: u64 = 122_880;
 }
 
 /// Same constants as `cgpi-fw/src/bin/bench.rs`.
@@ -195,7 +201,9 @@ const PAINT: u32 = 0x5A5A_A5A5;
 /// `Stats`, `GetState`, `PutState`, a refused blob, malformed frames), then
 /// its painted stack read back through the QEMU monitor. Static RAM
 /// (`.data + .bss + .uninit`) comes from `size`. Returns `(static, stack)`.
-fn serving_ram(board: &Board) -> (u64, u64) {
+fn serving_ram<const N: usize, const F: usize, const H: usize, const M: usize>(
+    board: &Board,
+) -> (u64, u64) {
     let elf = &board.elf;
     let statics = static_ram(elf);
     let bottom = symbol(elf, "__sheap");
@@ -206,11 +214,17 @@ fn serving_ram(board: &Board) -> (u64, u64) {
         timeout: Duration::from_millis(1500),
         retries: 6,
     };
-    let mut link: Link<SerialTransport, 8, 8> =
+    let mut link: Link<SerialTransport, N, F> =
         Link::connect(transport, options).expect("handshake with the firmware");
+    assert_eq!(
+        link.info().map(|i| i.dims),
+        Some(Adapter::<N, F, H, M>::DIMS),
+        "{} serves other dimensions",
+        elf.display()
+    );
     link.configure(lively_config()).unwrap();
     let mut stream = Stream::new(STREAM_SEED);
-    let mut buf = [Candidate::movement(0.0, [0.0; 8], [0.0; 4]); 8];
+    let mut buf = [Candidate::movement(0.0, [0.0; F], [0.0; 4]); N];
     for i in 0..STREAM_STEPS {
         if i % 12 == 0 {
             link.begin_episode().unwrap();
@@ -220,7 +234,7 @@ fn serving_ram(board: &Board) -> (u64, u64) {
         let outcome = stream.outcome(&buf[..n], &scores.probs);
         link.observe(&outcome).unwrap();
     }
-    let (fw_digest, _) = host_run::<8, 8, 8, 32>();
+    let (fw_digest, _) = host_run::<N, F, H, M>();
     link.stats().unwrap();
     let (blob, digest) = link.get_state().unwrap();
     assert_eq!(
@@ -241,7 +255,7 @@ fn serving_ram(board: &Board) -> (u64, u64) {
     let mut out = [0u8; 64];
     let unknown = frame::encode_payload(&[9, 99], &mut out).unwrap().to_vec();
     let request = frame::encode(
-        &Request::<8, 8> {
+        &Request::<N, F> {
             seq: 7,
             body: RequestBody::BeginEpisode,
         },
@@ -278,24 +292,32 @@ fn serving_ram(board: &Board) -> (u64, u64) {
     (statics, top - bottom - 4 * untouched)
 }
 
-fn check_ram(board: Board) {
+fn check_ram<const N: usize, const F: usize, const H: usize, const M: usize>(
+    board: Board,
+    budget: u64,
+) {
     let name = board.name;
-    let (statics, stack) = serving_ram(&board);
+    let (statics, stack) = serving_ram::<N, F, H, M>(&board);
     let ram = statics + stack;
     println!(
-        "serving firmware (cgpi-fw on {name}): RAM {statics} static + {stack} stack high-water = {ram} bytes (<= {})",
-        budget::FIRMWARE_RAM
+        "serving firmware ({} on {name}, N={N} F={F} H={H} M={M}): RAM {statics} static + {stack} stack high-water = {ram} bytes (<= {budget})",
+        board.elf.file_name().unwrap_or_default().to_string_lossy()
     );
     assert!(
-        ram <= budget::FIRMWARE_RAM,
+        ram <= budget,
         "firmware RAM on {name}: {statics} static + {stack} stack = {ram} bytes"
     );
 }
 
+use cgpi_core::profile::{firmware as fw, reference as rf};
+
 /// Budget: issue 8's 32 KiB, on the QEMU board's image...
 #[test]
 fn the_serving_firmware_fits_its_ram_budget() {
-    check_ram(Board::mps2_an386(cgpi_tests::firmware("cgpi-fw")));
+    check_ram::<{ fw::N }, { fw::F }, { fw::H }, { fw::M }>(
+        Board::mps2_an386(cgpi_tests::firmware("cgpi-fw")),
+        budget::FIRMWARE_RAM,
+    );
 }
 
 /// ... and on the Nucleo-F446RE image (with its 1 KiB receive ring), run on
@@ -303,5 +325,29 @@ fn the_serving_firmware_fits_its_ram_budget() {
 #[test]
 fn the_nucleo_firmware_fits_its_ram_budget() {
     let elf = find_nucleo_firmware().unwrap_or_else(|e| panic!("{e}"));
-    check_ram(Board::netduinoplus2(elf));
+    check_ram::<{ fw::N }, { fw::F }, { fw::H }, { fw::M }>(
+        Board::netduinoplus2(elf),
+        budget::FIRMWARE_RAM,
+    );
+}
+
+/// The reference profile (the paper's 16/16/16/64) served by the
+/// Nucleo-F446RE image built with `--features profile-reference`
+/// (`cgpi-fw-nucleo-reference`, built by `.ci/test.sh`), run on QEMU's
+/// netduinoplus2: it fits 120 KiB, so the paper-size adapter fits a 128 KiB
+/// part.
+#[test]
+fn the_nucleo_reference_firmware_fits_120_kib() {
+    let elf = find_nucleo_firmware()
+        .unwrap_or_else(|e| panic!("{e}"))
+        .with_file_name("cgpi-fw-nucleo-reference");
+    assert!(
+        elf.exists(),
+        "{} is missing: build it with\n  .ci/fw-build.sh fw --release --no-default-features --features \"board-nucleo-f446re profile-reference\" --bin cgpi-fw\nand copy target/.../release/cgpi-fw to that name (bash .ci/test.sh does this)",
+        elf.display()
+    );
+    check_ram::<{ rf::N }, { rf::F }, { rf::H }, { rf::M }>(
+        Board::netduinoplus2(elf),
+        budget::REFERENCE_NUCLEO_RAM,
+    );
 }
