@@ -577,7 +577,10 @@ pub const fn state_part_len<const N: usize, const F: usize, const H: usize, cons
             max(Params::<F, H>::POSTCARD_MAX_SIZE, u32::POSTCARD_MAX_SIZE),
         ),
         max(
-            max(MemoryEntry::<N, F>::POSTCARD_MAX_SIZE, u16::POSTCARD_MAX_SIZE),
+            max(
+                MemoryEntry::<N, F>::POSTCARD_MAX_SIZE,
+                u16::POSTCARD_MAX_SIZE,
+            ),
             max(
                 <Option<Vec<Candidate<F>, N>> as MaxSize>::POSTCARD_MAX_SIZE,
                 Counters::POSTCARD_MAX_SIZE,
