@@ -15,10 +15,10 @@ use std::time::{Duration, Instant};
 
 use cgpi_core::wire::frame;
 use cgpi_core::wire::{
-    Info, Request, RequestBody, Response, ResponseBody, Stats, WireError, PROTOCOL_VERSION,
-    STATE_CHUNK,
+    HandlerError, Info, Request, RequestBody, Response, ResponseBody, Stats, WireError,
+    PROTOCOL_VERSION, STATE_CHUNK,
 };
-use cgpi_core::{Candidate, Config, Outcome, Scores, UpdateReport};
+use cgpi_core::{Candidate, Config, Outcome, Scores, StateError, UpdateReport};
 
 /// A byte pipe to a device: a serial port, a pty, or an in-process service.
 pub trait Transport {
@@ -490,7 +490,26 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
     /// Uploads a state blob in `PutState` chunks, twice (PROTOCOL.md §7):
     /// the device checks the first pass and writes the second into its
     /// adapter, so a blob it refuses leaves its state as it was.
+    ///
+    /// A device that had finished checking an earlier upload of the same
+    /// length (one this host abandoned between its passes) takes the first
+    /// pass for that upload's apply pass and refuses it as `Changed`; the
+    /// refusal ended its transfer, so the upload starts once more.
     pub fn put_state(&mut self, blob: &[u8]) -> Result<(), LinkError> {
+        match self.put_state_passes(blob) {
+            Err(LinkError::Device(WireError::Handler(HandlerError::State(
+                StateError::Changed,
+            )))) => self.put_state_passes(blob),
+            other => other,
+        }?;
+        if let Ok(config) = crate::engine::config_of_blob(blob) {
+            self.config_changed(&config);
+        }
+        Ok(())
+    }
+
+    /// Both passes of one upload.
+    fn put_state_passes(&mut self, blob: &[u8]) -> Result<(), LinkError> {
         let total = blob.len() as u32;
         for _pass in 0..2 {
             let mut offset = 0usize;
@@ -508,9 +527,6 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
                     break;
                 }
             }
-        }
-        if let Ok(config) = crate::engine::config_of_blob(blob) {
-            self.config_changed(&config);
         }
         Ok(())
     }
@@ -630,5 +646,56 @@ mod tests {
         assert_eq!(stats.duplicates, 2, "{stats:?}");
         assert_eq!((stats.decisions, stats.observations), (1, 1), "{stats:?}");
         assert_eq!(link.state_digest().unwrap(), local.digest());
+    }
+
+    fn blob_of(a: &Adapter<8, 8, 8, 32>) -> Vec<u8> {
+        let mut buf = vec![0u8; a.state_len()];
+        let n = a.export_state(&mut buf).unwrap().len();
+        buf.truncate(n);
+        buf
+    }
+
+    /// An upload whose first pass the device takes for the apply pass of an
+    /// abandoned upload of the same length (refused as `Changed`) starts
+    /// once more, and ends with the device holding the new blob.
+    #[test]
+    fn an_upload_after_an_abandoned_one_of_the_same_length_starts_again() {
+        let service = VirtualService::new(Adapter::new(Config::default()).unwrap(), [0, 1, 0]);
+        let mut link =
+            Link::<_, 8, 8>::connect(InProcess::new(service), LinkOptions::default()).unwrap();
+        let a = Adapter::<8, 8, 8, 32>::new(Config {
+            seed: 1,
+            ..Config::default()
+        })
+        .unwrap();
+        let b = Adapter::<8, 8, 8, 32>::new(Config {
+            seed: 2,
+            ..Config::default()
+        })
+        .unwrap();
+        let (blob_a, blob_b) = (blob_of(&a), blob_of(&b));
+        assert_eq!(blob_a.len(), blob_b.len());
+        assert_ne!(blob_a, blob_b);
+        // The check pass of `a` alone: the upload is abandoned there.
+        for (i, part) in blob_a.chunks(STATE_CHUNK).enumerate() {
+            link.ack(RequestBody::PutState {
+                offset: (i * STATE_CHUNK) as u32,
+                total: blob_a.len() as u32,
+                chunk: heapless::Vec::from_slice(part).unwrap(),
+            })
+            .unwrap();
+        }
+        link.put_state(&blob_b).unwrap();
+        assert_eq!(link.state_digest().unwrap(), b.digest());
+        // And a blob the device refuses is an error, its state unchanged.
+        let mut bad = blob_a.clone();
+        bad[0] = b'X';
+        assert!(matches!(
+            link.put_state(&bad),
+            Err(LinkError::Device(WireError::Handler(HandlerError::State(
+                StateError::BadMagic
+            ))))
+        ));
+        assert_eq!(link.state_digest().unwrap(), b.digest());
     }
 }
