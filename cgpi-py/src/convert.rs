@@ -345,27 +345,17 @@ pub fn config(obj: Option<&Bound<'_, PyAny>>, m: usize) -> Result<Config, Failur
         .map_err(|e| Failure::Config(config_field_of(&e), e))
 }
 
-fn snake(debug: &str) -> String {
-    let mut out = String::new();
-    for (i, ch) in debug.chars().enumerate() {
-        if ch.is_ascii_uppercase() {
-            if i > 0 {
-                out.push('_');
-            }
-            out.push(ch.to_ascii_lowercase());
-        } else {
-            out.push(ch);
+/// An enum value's serde name (`RolledBack` → `rolled_back`; a variant with
+/// data by its tag): the one spelling the core enums declare (`rename_all =
+/// "snake_case"`), which the configuration file and the JSON forms use too.
+pub fn name_of<T: serde::Serialize>(v: &T) -> String {
+    match serde_json::to_value(v) {
+        Ok(serde_json::Value::String(name)) => name,
+        Ok(serde_json::Value::Object(tagged)) if tagged.len() == 1 => {
+            tagged.keys().next().cloned().unwrap_or_default()
         }
+        _ => String::new(),
     }
-    out
-}
-
-/// An enum variant's name in snake_case (`RolledBack` → `rolled_back`),
-/// the spelling of the configuration file and of the JSON forms.
-pub fn name_of<T: std::fmt::Debug>(v: &T) -> String {
-    let d = format!("{v:?}");
-    let head = d.split(['(', ' ', '{']).next().unwrap_or("");
-    snake(head)
 }
 
 /// A configuration as a dict with the configuration file's keys (so
