@@ -212,34 +212,29 @@ pub struct JsonReport {
     pub memory_len: u16,
 }
 
-/// The serde (snake case) name of a unit variant of a core enum.
-fn snake_name<T: Serialize>(x: &T) -> String {
+/// The serde (snake case) name of a core enum value: a unit variant's name,
+/// or the tag of a variant with data. The one spelling of every enum in
+/// TOML, the JSON forms and the Python package (the core enums are
+/// `rename_all = "snake_case"`).
+pub fn snake_name<T: Serialize>(x: &T) -> String {
     match serde_json::to_value(x) {
-        Ok(serde_json::Value::String(s)) => s,
-        _ => format!("{:?}", serde_json::to_value(x).ok()),
+        Ok(serde_json::Value::String(name)) => name,
+        Ok(serde_json::Value::Object(tagged)) if tagged.len() == 1 => {
+            tagged.keys().next().cloned().unwrap_or_default()
+        }
+        _ => String::new(),
     }
-}
-
-fn skip_name(r: SkipReason) -> String {
-    snake_name(&r)
-}
-
-fn rollback_name(r: RollbackReason) -> String {
-    snake_name(&r)
 }
 
 impl From<&UpdateReport> for JsonReport {
     fn from(r: &UpdateReport) -> Self {
         let (outcome, reason) = match r.outcome {
             UpdateOutcome::Retained => ("retained", None),
-            UpdateOutcome::RolledBack(x) => ("rolled_back", Some(rollback_name(x))),
-            UpdateOutcome::Skipped(x) => ("skipped", Some(skip_name(x))),
+            UpdateOutcome::RolledBack(x) => ("rolled_back", Some(snake_name(&x))),
+            UpdateOutcome::Skipped(x) => ("skipped", Some(snake_name(&x))),
         };
         JsonReport {
-            credit_kind: match r.credit_kind {
-                CreditKind::Movement => "movement".into(),
-                CreditKind::Stop => "stop".into(),
-            },
+            credit_kind: snake_name(&r.credit_kind),
             credit: r.credit,
             clipped_credit: r.clipped_credit,
             drift: r.drift,
@@ -267,7 +262,7 @@ impl TryFrom<&JsonReport> for UpdateReport {
             ("rolled_back", Some(r)) => UpdateOutcome::RolledBack(
                 RollbackReason::ALL
                     .into_iter()
-                    .find(|x| rollback_name(*x) == r)
+                    .find(|x| snake_name(x) == r)
                     .ok_or_else(|| format!("rollback reason {r:?}"))?,
             ),
             ("skipped", Some(r)) => UpdateOutcome::Skipped(
@@ -277,7 +272,7 @@ impl TryFrom<&JsonReport> for UpdateReport {
                     SkipReason::Drifted,
                 ]
                 .into_iter()
-                .find(|x| skip_name(*x) == r)
+                .find(|x| snake_name(x) == r)
                 .ok_or_else(|| format!("skip reason {r:?}"))?,
             ),
             (o, r) => return Err(format!("outcome {o:?} with reason {r:?}")),

@@ -345,18 +345,9 @@ pub fn config(obj: Option<&Bound<'_, PyAny>>, m: usize) -> Result<Config, Failur
         .map_err(|e| Failure::Config(config_field_of(&e), e))
 }
 
-/// An enum value's serde name (`RolledBack` → `rolled_back`; a variant with
-/// data by its tag): the one spelling the core enums declare (`rename_all =
-/// "snake_case"`), which the configuration file and the JSON forms use too.
-pub fn name_of<T: serde::Serialize>(v: &T) -> String {
-    match serde_json::to_value(v) {
-        Ok(serde_json::Value::String(name)) => name,
-        Ok(serde_json::Value::Object(tagged)) if tagged.len() == 1 => {
-            tagged.keys().next().cloned().unwrap_or_default()
-        }
-        _ => String::new(),
-    }
-}
+/// An enum value's serde name (`RolledBack` → `rolled_back`), the one
+/// spelling of the configuration file and the JSON forms.
+pub use cgpi_host::json::snake_name as name_of;
 
 /// A configuration as a dict with the configuration file's keys (so
 /// `Adapter(config=adapter.config)` gives the same configuration back).

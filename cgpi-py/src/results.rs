@@ -7,7 +7,7 @@
 
 use std::collections::BTreeMap;
 
-use cgpi_core::{Counters as CoreCounters, RollbackReason, UpdateOutcome, UpdateReport as Core};
+use cgpi_core::{Counters as CoreCounters, RollbackReason, UpdateReport as Core};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 
@@ -128,22 +128,19 @@ pub struct UpdateReport {
 
 impl From<&Core> for UpdateReport {
     fn from(r: &Core) -> Self {
-        let (outcome, reason) = match r.outcome {
-            UpdateOutcome::Skipped(s) => ("skipped", Some(name_of(&s))),
-            UpdateOutcome::Retained => ("retained", None),
-            UpdateOutcome::RolledBack(b) => ("rolled_back", Some(name_of(&b))),
-        };
+        // The JSON export's conversion (names, outcome and reason), as fields.
+        let j = cgpi_host::json::JsonReport::from(r);
         UpdateReport {
-            credit_kind: name_of(&r.credit_kind),
-            credit: r.credit,
-            clipped_credit: r.clipped_credit,
-            drift: r.drift,
-            outcome: outcome.into(),
-            reason,
-            delta: r.delta,
-            candidate_drift: r.candidate_drift,
-            inserted: r.inserted,
-            memory_len: r.memory_len,
+            credit_kind: j.credit_kind,
+            credit: j.credit,
+            clipped_credit: j.clipped_credit,
+            drift: j.drift,
+            outcome: j.outcome,
+            reason: j.reason,
+            delta: j.delta,
+            candidate_drift: j.candidate_drift,
+            inserted: j.inserted,
+            memory_len: j.memory_len,
         }
     }
 }
