@@ -402,6 +402,12 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
         input: &[u8],
     ) -> Result<Option<usize>, StateError> {
         let corrupt = |part| Err(StateError::Corrupt(part));
+        // Parameters and moments: non-finite values are refused once all
+        // three sets have decoded (at the second moment).
+        let note_finite = |p: &Params<F, H>, s: &mut Self| -> Result<(), StateError> {
+            s.finite &= p.is_finite();
+            Ok(())
+        };
         let part = self.next;
         let used = match part {
             Part::Header => {
@@ -412,31 +418,21 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
                 |c, _| c.validate(M).map_err(StateError::InvalidConfig),
                 |c| adapter.config = c,
             )?,
-            Part::Params => self.read::<Params<F, H>>(
-                input,
-                |p, s| {
-                    s.finite &= p.is_finite();
-                    Ok(())
-                },
-                |p| adapter.retained.params = p,
-            )?,
+            Part::Params => {
+                self.read::<Params<F, H>>(input, note_finite, |p| adapter.retained.params = p)?
+            }
             Part::Step => self.read::<u32>(
                 input,
                 |_, _| Ok(()),
                 |t| adapter.retained.optimizer.step = t,
             )?,
-            Part::FirstMoment => self.read::<Params<F, H>>(
-                input,
-                |p, s| {
-                    s.finite &= p.is_finite();
-                    Ok(())
-                },
-                |p| adapter.retained.optimizer.m = p,
-            )?,
+            Part::FirstMoment => {
+                self.read::<Params<F, H>>(input, note_finite, |p| adapter.retained.optimizer.m = p)?
+            }
             Part::SecondMoment => self.read::<Params<F, H>>(
                 input,
                 |p, s| {
-                    s.finite &= p.is_finite();
+                    note_finite(p, s)?;
                     if s.finite {
                         Ok(())
                     } else {
