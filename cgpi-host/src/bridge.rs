@@ -22,7 +22,6 @@ use std::fmt;
 use std::fs::{File, OpenOptions};
 use std::io::{self, BufRead, BufWriter, Seek, SeekFrom, Write};
 use std::path::PathBuf;
-use std::time::Duration;
 
 use cgpi_core::wire::{self, DeviceService, Info, Stats, PROTOCOL_VERSION};
 use cgpi_core::{Adapter, Config, Outcome};
@@ -31,7 +30,7 @@ use serde_json::{Map, Value};
 
 use crate::engine::{to_core, Engine, EngineError, Recorder};
 use crate::json::{self, JsonCandidate, JsonOracle, JsonReport, JsonScores};
-use crate::link::{InProcess, Link, LinkError, LinkOptions, SerialTransport, Transport};
+use crate::link::{InProcess, Link, LinkError, LinkOptions, LinkStats, SerialTransport, Transport};
 use crate::steplog::{LogCandidate, LogScores, Oracle, StepLog};
 
 /// Candidates per step of the firmware profile the bridge serves.
@@ -58,13 +57,6 @@ pub type VirtualLink = Link<VirtualTransport, N, F>;
 /// The engine of `--device`.
 pub type DeviceLink = Link<SerialTransport, N, F>;
 
-/// Timeouts of the serial link: generous enough for a device that is still
-/// booting when the handshake starts.
-pub const DEVICE_LINK_OPTIONS: LinkOptions = LinkOptions {
-    timeout: Duration::from_secs(2),
-    retries: 4,
-};
-
 /// The error kinds of a response with `"ok": false`, as documented in BRIDGE.md.
 pub const ERROR_KINDS: [&str; 8] = [
     "parse", "request", "sequence", "decide", "observe", "device", "link", "log",
@@ -88,6 +80,9 @@ pub struct BridgeOptions {
     /// Continue this step log: the device is brought to the log's last
     /// state before new steps are accepted, and new steps are appended.
     pub resume: Option<PathBuf>,
+    /// The serial link's patience (`--device` only; the in-process device
+    /// answers at once).
+    pub link: LinkOptions,
 }
 
 /// What the bridge needs of an engine beyond [`Engine`]: the device's
@@ -100,6 +95,10 @@ pub trait BridgeEngine<const N: usize, const F: usize>: Engine<N, F> {
     fn hello(&mut self) -> Result<Info, EngineError>;
     /// The device's counters.
     fn stats(&mut self) -> Result<Stats, EngineError>;
+    /// The link's counters, when there is a link.
+    fn link_stats(&self) -> Option<LinkStats> {
+        None
+    }
 }
 
 impl<T: Transport, const N: usize, const F: usize> BridgeEngine<N, F> for Link<T, N, F> {
@@ -114,6 +113,9 @@ impl<T: Transport, const N: usize, const F: usize> BridgeEngine<N, F> for Link<T
     }
     fn stats(&mut self) -> Result<Stats, EngineError> {
         Ok(Link::stats(self)?)
+    }
+    fn link_stats(&self) -> Option<LinkStats> {
+        Some(Link::link_stats(self))
     }
 }
 
@@ -175,9 +177,14 @@ pub fn virtual_link(config: Option<Config>) -> Result<VirtualLink, String> {
 /// Opens the microcontroller's serial port, performs the handshake, then
 /// sends `config` if given (a fresh adapter under it). Without `config` the
 /// device keeps its current state, which the step log's header records.
-pub fn connect_device(path: &str, baud: u32, config: Option<Config>) -> Result<DeviceLink, String> {
+pub fn connect_device(
+    path: &str,
+    baud: u32,
+    config: Option<Config>,
+    options: LinkOptions,
+) -> Result<DeviceLink, String> {
     let transport = SerialTransport::open(path, baud).map_err(|e| e.to_string())?;
-    let mut link = Link::connect(transport, DEVICE_LINK_OPTIONS)
+    let mut link = Link::connect(transport, options)
         .map_err(|e| format!("handshake with the device on {path}: {e}"))?;
     if let Some(config) = config {
         link.configure(config)
@@ -442,6 +449,8 @@ enum Body {
     Stats {
         stats: Stats,
         session: SessionCounts,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        link: Option<LinkStats>,
     },
     Error {
         kind: &'static str,
@@ -622,6 +631,7 @@ impl<E: BridgeEngine<N, F>, W: Write, const N: usize, const F: usize> Session<E,
             Request::Stats => Ok(Body::Stats {
                 stats: self.recorder.call::<_, N, F>(|e| e.stats())?,
                 session: self.counts,
+                link: self.recorder.engine.link_stats(),
             }),
         }
     }
@@ -769,7 +779,7 @@ fn run_on<E: BridgeEngine<N, F>>(
 pub fn run(opts: BridgeOptions) -> Result<(), String> {
     match (&opts.device, opts.virtual_device) {
         (Some(path), false) => {
-            let link = connect_device(path, opts.baud, opts.config)?;
+            let link = connect_device(path, opts.baud, opts.config, opts.link)?;
             run_on(link, &opts, path)
         }
         (None, true) => run_on(virtual_link(opts.config)?, &opts, "virtual"),
@@ -783,6 +793,7 @@ pub fn run(opts: BridgeOptions) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::time::Duration;
 
     #[test]
     fn error_kinds_are_documented_once() {
@@ -800,6 +811,7 @@ mod tests {
             EngineError::Link(LinkError::Timeout {
                 seq: 1,
                 attempts: 1,
+                waited: Duration::from_secs(10),
             }),
             EngineError::Link(LinkError::Device(wire::WireError::Handler(
                 wire::HandlerError::Decode,
@@ -813,7 +825,8 @@ mod tests {
         assert!(
             Failure::from(EngineError::Link(LinkError::Timeout {
                 seq: 1,
-                attempts: 1
+                attempts: 1,
+                waited: Duration::from_secs(10),
             }))
             .fatal
         );

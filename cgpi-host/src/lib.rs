@@ -3,7 +3,8 @@
 //! The `cgpi` command line and the libraries behind it:
 //!
 //! * [`link`]: the host end of the wire protocol (serial port, pty, or the
-//!   device service in process), with retries that reuse the sequence number.
+//!   device service in process): a request is re-sent with the same sequence
+//!   number until its answer arrives or its deadline passes.
 //! * [`engine`]: where steps run (the core in process, or a device), and the
 //!   [`engine::Recorder`] that writes step logs; [`steplog`] is the format,
 //!   [`json`] its exact JSON form, [`replay`] the bit-for-bit replay,

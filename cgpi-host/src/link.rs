@@ -1,13 +1,30 @@
 //! The host end of the wire protocol: a [`Link`] to a CGPI device over any
 //! byte transport.
 //!
-//! Owns: sequence numbers, per-request timeouts, retries that reuse the
-//! sequence number (the device answers a repeat from its cache, so a retry
-//! is never applied twice), resynchronisation after garbage, the handshake,
+//! Owns: sequence numbers, the link's patience (a request is re-sent with the
+//! same sequence number until an answer for it arrives or its deadline
+//! passes; the device answers a repeat from its cache, so a re-send is never
+//! applied twice), resynchronisation after garbage, the handshake,
 //! reboot detection (a device without a session answers `NoSession`, which
 //! becomes [`LinkError::Rebooted`]; what to do then is the
-//! [`crate::engine::Recorder`]'s) and a typed error for every failure. Must not touch: the method; results
-//! are whatever the device computed.
+//! [`crate::engine::Recorder`]'s), the link's counters ([`LinkStats`]) and a
+//! typed error for every failure. Must not touch: the method; results are
+//! whatever the device computed.
+//!
+//! # Patience is a time, not a count
+//!
+//! On a line that damages, drops or inserts bytes, an attempt fails in one
+//! of three ways: its answer arrives damaged (the CRC or the decode fails
+//! here), the device could not verify the request and says so with an
+//! answer that names no `seq`, or nothing comes back (a lost delimiter). The
+//! first two cannot say which attempt they answer: they may be the leftover
+//! of an earlier attempt while the current one is still on its way. So
+//! neither ends the wait: the link re-sends (at once, or after
+//! [`LinkOptions::timeout`] of silence) and keeps listening, and any
+//! answer that names the request's `seq`, from whichever attempt, ends it.
+//! Only [`LinkOptions::deadline`] ends a request without an answer
+//! ([`LinkError::Timeout`]); an I/O error on the transport (the device
+//! unplugged) ends it at once.
 
 use std::fmt;
 use std::io::{self, Read, Write};
@@ -75,8 +92,13 @@ pub enum LinkError {
     Open(String),
     /// An I/O error on the transport.
     Io(io::Error),
-    /// No response to request `seq` after every attempt.
-    Timeout { seq: u32, attempts: u32 },
+    /// No answer to request `seq` before its deadline
+    /// ([`LinkOptions::deadline`]), after `attempts` sends of it.
+    Timeout {
+        seq: u32,
+        attempts: u32,
+        waited: Duration,
+    },
     /// The device answered with an error code.
     Device(WireError),
     /// The device speaks another protocol version.
@@ -99,9 +121,15 @@ impl fmt::Display for LinkError {
         match self {
             LinkError::Open(s) => write!(f, "cannot open the device: {s}"),
             LinkError::Io(e) => write!(f, "link I/O error: {e}"),
-            LinkError::Timeout { seq, attempts } => {
-                write!(f, "no response to request {seq} after {attempts} attempt(s)")
-            }
+            LinkError::Timeout {
+                seq,
+                attempts,
+                waited,
+            } => write!(
+                f,
+                "no answer to request {seq} within its deadline of {:.1} s ({attempts} attempt(s))",
+                waited.as_secs_f64()
+            ),
             LinkError::Device(e) => write!(f, "device error: {e}"),
             LinkError::VersionMismatch { device, host } => {
                 write!(f, "device speaks protocol version {device}, this host {host}")
@@ -130,37 +158,106 @@ impl From<io::Error> for LinkError {
     }
 }
 
-/// Timeouts and retries.
-#[derive(Clone, Copy, Debug)]
+/// The link's patience.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LinkOptions {
-    /// How long to wait for each response.
+    /// How long one attempt waits in silence (no answer, nothing damaged)
+    /// before the request is sent again with the same `seq`.
     pub timeout: Duration,
-    /// Extra attempts after the first, each with the same sequence number.
-    pub retries: u32,
+    /// How long one request may take, all attempts together: the link keeps
+    /// re-sending until an answer for its `seq` arrives or this passes, then
+    /// fails with [`LinkError::Timeout`].
+    pub deadline: Duration,
+}
+
+impl LinkOptions {
+    /// The default deadline of one request: 10 s. At 3e-3 faults per byte
+    /// (bit flips, drops, insertions, duplicates), an attempt with the
+    /// longest frames of the firmware profile (a 438-byte `Decide` and its
+    /// answer of about 100 bytes) gets through with probability about
+    /// 0.997^540 = 0.2. An attempt costs some 20 ms on QEMU's UART, so 10 s
+    /// holds about 500 attempts, and the chance that every one fails is
+    /// about 0.8^500, below 1e-45. Measured in `tests/tests/faulty_line.rs`.
+    pub const DEFAULT_DEADLINE: Duration = Duration::from_secs(10);
+    /// The default silence before a re-send: 0.5 s, ten times the round trip
+    /// of the longest frames at 115 200 baud.
+    pub const DEFAULT_TIMEOUT: Duration = Duration::from_millis(500);
+
+    /// `timeout` must be positive and at most `deadline`, and `deadline` at
+    /// most an hour.
+    pub fn new(timeout: Duration, deadline: Duration) -> Result<Self, String> {
+        if timeout.is_zero() || timeout > deadline || deadline > Duration::from_secs(3600) {
+            return Err(format!(
+                "link timeout {:.3} s and deadline {:.3} s: need 0 < timeout <= deadline <= 3600 s",
+                timeout.as_secs_f64(),
+                deadline.as_secs_f64()
+            ));
+        }
+        Ok(LinkOptions { timeout, deadline })
+    }
 }
 
 impl Default for LinkOptions {
     fn default() -> Self {
         LinkOptions {
-            timeout: Duration::from_secs(2),
-            retries: 2,
+            timeout: Self::DEFAULT_TIMEOUT,
+            deadline: Self::DEFAULT_DEADLINE,
         }
     }
+}
+
+/// What the link has seen since it was made (`stats` of the bridge and of
+/// `cgpi.Device` report these under `link`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct LinkStats {
+    /// Requests made (each with its own `seq`).
+    pub requests: u64,
+    /// Frames sent: first sends and re-sends.
+    pub attempts: u64,
+    /// Answers that arrived damaged (CRC or decode failed here).
+    pub damaged: u64,
+    /// Answers naming no `seq`: the device could not verify a frame.
+    pub unverified: u64,
+    /// Answers to another `seq` (late answers to earlier attempts).
+    pub stray: u64,
+    /// Attempts re-sent after [`LinkOptions::timeout`] of silence.
+    pub silent: u64,
+    /// The most attempts one request needed.
+    pub most_attempts: u32,
+    /// The longest time one answered request took, in milliseconds.
+    pub longest_ms: u64,
 }
 
 /// Splits a byte stream into decoded, CRC-checked response payloads.
 #[derive(Default)]
 struct ResponseReader {
     partial: Vec<u8>,
+    /// The current frame grew past any answer's length: it is garbage (a
+    /// lost delimiter merged frames); dropped up to the next delimiter.
+    overlong: bool,
 }
 
 impl ResponseReader {
-    /// Adds bytes; returns every complete frame's decode result.
-    fn feed<const N: usize>(&mut self, bytes: &[u8]) -> Vec<Result<Response<N>, String>> {
+    /// Adds bytes; returns every complete frame's decode result. A frame
+    /// longer than `max_len` is one damaged frame.
+    fn feed<const N: usize>(
+        &mut self,
+        bytes: &[u8],
+        max_len: usize,
+    ) -> Vec<Result<Response<N>, String>> {
         let mut out = Vec::new();
         for &b in bytes {
             if b != frame::DELIMITER {
-                self.partial.push(b);
+                if self.partial.len() < max_len {
+                    self.partial.push(b);
+                } else {
+                    self.overlong = true;
+                }
+                continue;
+            }
+            if std::mem::take(&mut self.overlong) {
+                self.partial.clear();
+                out.push(Err(format!("response frame longer than {max_len} bytes")));
                 continue;
             }
             if self.partial.is_empty() {
@@ -178,6 +275,18 @@ impl ResponseReader {
     }
 }
 
+/// How one attempt's wait ended (moved once per attempt: not worth a box).
+#[allow(clippy::large_enum_variant)]
+enum Wait<const N: usize> {
+    /// The answer to the request (from this attempt or an earlier one).
+    Answer(ResponseBody<N>),
+    /// Send the request again: an answer arrived damaged or unverifiable, or
+    /// the line stayed silent for the attempt's timeout.
+    Resend,
+    /// The request's deadline passed.
+    Deadline,
+}
+
 /// A link to a device with capacities `N` (candidates) and `F` (features).
 pub struct Link<T: Transport, const N: usize, const F: usize> {
     transport: T,
@@ -185,27 +294,33 @@ pub struct Link<T: Transport, const N: usize, const F: usize> {
     next_seq: u32,
     reader: ResponseReader,
     info: Option<Info>,
-    /// Responses that arrived for no pending request (stale or to garbage).
-    pub stray_frames: u64,
-    /// Requests sent again (same `seq`) after a damaged or unverifiable
-    /// answer, without waiting for the timeout.
-    pub early_resends: u64,
-    /// Attempts that waited the whole timeout (no answer at all).
-    pub timeouts: u64,
+    stats: LinkStats,
+    /// The round trip of the last request answered at its first attempt:
+    /// a damaged answer sooner than twice this after a send is taken for
+    /// the leftover of an earlier attempt, and the re-send waits that long.
+    round_trip: Option<Duration>,
+    /// Encode buffers of one request (the largest request frame).
+    scratch: Vec<u8>,
+    out: Vec<u8>,
 }
 
 impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
+    /// The longest response frame of these capacities, delimiter excluded.
+    const MAX_RESPONSE: usize = cgpi_core::wire::response_frame_len::<N>();
+
     /// Wraps a transport without talking to the device.
     pub fn new(transport: T, options: LinkOptions) -> Self {
+        let request = cgpi_core::wire::request_frame_len::<N, F>();
         Link {
             transport,
             options,
             next_seq: 1,
             reader: ResponseReader::default(),
             info: None,
-            stray_frames: 0,
-            early_resends: 0,
-            timeouts: 0,
+            stats: LinkStats::default(),
+            round_trip: None,
+            scratch: vec![0u8; request],
+            out: vec![0u8; request],
         }
     }
 
@@ -221,6 +336,16 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
     /// The device's `Info` from the last handshake.
     pub fn info(&self) -> Option<&Info> {
         self.info.as_ref()
+    }
+
+    /// The link's patience.
+    pub fn options(&self) -> LinkOptions {
+        self.options
+    }
+
+    /// What the link has seen so far.
+    pub fn link_stats(&self) -> LinkStats {
+        self.stats
     }
 
     /// The transport back (e.g. to open a new link on the same device).
@@ -268,75 +393,119 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
         }
     }
 
-    /// Sends one request and waits for its response, retrying with the same
-    /// sequence number. An `Error` response becomes `LinkError::Device`,
+    /// Sends one request and waits for its answer, re-sending it with the
+    /// same sequence number until the answer arrives or the deadline passes
+    /// (see the module docs). An `Error` answer becomes `LinkError::Device`,
     /// except `NoSession`, which becomes `LinkError::Rebooted`.
     pub fn call(&mut self, body: RequestBody<N, F>) -> Result<ResponseBody<N>, LinkError> {
         let seq = self.next_seq;
         self.next_seq = self.next_seq.wrapping_add(1).max(1);
-        let mut scratch = vec![0u8; 1 << 16];
-        let mut out = vec![0u8; 1 << 16];
-        let frame = frame::encode(&Request { seq, body }, &mut scratch, &mut out)
+        let len = frame::encode(&Request { seq, body }, &mut self.scratch, &mut self.out)
             .map_err(|e| LinkError::UnexpectedResponse(format!("request does not encode: {e:?}")))?
-            .to_vec();
-        let attempts = self.options.retries + 1;
-        for _ in 0..attempts {
-            self.transport.send(&frame)?;
-            if let Some(resp) = self.wait_for(seq)? {
-                return match resp {
-                    ResponseBody::Error(WireError::Handler(
-                        cgpi_core::wire::HandlerError::NoSession,
-                    )) => Err(LinkError::Rebooted),
-                    ResponseBody::Error(e) => Err(LinkError::Device(e)),
-                    other => Ok(other),
-                };
+            .len();
+        self.stats.requests += 1;
+        let start = Instant::now();
+        let deadline = start + self.options.deadline;
+        let mut attempts = 0u32;
+        loop {
+            let frame = self.out.get(..len).unwrap_or(&[]);
+            self.transport.send(frame)?;
+            attempts = attempts.saturating_add(1);
+            self.stats.attempts += 1;
+            let sent = Instant::now();
+            match self.wait_for(seq, sent, deadline)? {
+                Wait::Answer(resp) => {
+                    let took = start.elapsed();
+                    if attempts == 1 {
+                        self.round_trip = Some(sent.elapsed());
+                    }
+                    self.stats.most_attempts = self.stats.most_attempts.max(attempts);
+                    self.stats.longest_ms = self
+                        .stats
+                        .longest_ms
+                        .max(u64::try_from(took.as_millis()).unwrap_or(u64::MAX));
+                    return match resp {
+                        ResponseBody::Error(WireError::Handler(
+                            cgpi_core::wire::HandlerError::NoSession,
+                        )) => Err(LinkError::Rebooted),
+                        ResponseBody::Error(e) => Err(LinkError::Device(e)),
+                        other => Ok(other),
+                    };
+                }
+                Wait::Resend => {}
+                Wait::Deadline => {
+                    self.stats.most_attempts = self.stats.most_attempts.max(attempts);
+                    return Err(LinkError::Timeout {
+                        seq,
+                        attempts,
+                        waited: start.elapsed(),
+                    });
+                }
             }
         }
-        Err(LinkError::Timeout { seq, attempts })
     }
 
-    /// Reads until the response to `seq` arrives (`Some`), or a frame says
-    /// that the request or its answer may have been lost (`None`, to re-send
-    /// at once), or the timeout passes (`None`).
+    /// Reads until the answer to `seq` arrives, a re-send is due, or the
+    /// request's `deadline` passes.
     ///
-    /// Re-sending at once is safe: the retry carries the same `seq`, so a
-    /// device that did apply the request answers the repeat from its cache
-    /// (PROTOCOL.md, exactly-once) and the stale second answer is a stray
-    /// frame later. Two kinds of frame trigger it:
-    /// * an answer with `seq: None` (the device could not verify a frame:
-    ///   maybe ours);
-    /// * a frame that fails the CRC or does not decode here: an answer
-    ///   damaged on the line, maybe ours, whose `seq` cannot be trusted.
-    fn wait_for(&mut self, seq: u32) -> Result<Option<ResponseBody<N>>, LinkError> {
-        let deadline = Instant::now() + self.options.timeout;
+    /// A re-send is due after the attempt's timeout of silence, or when an
+    /// answer arrived damaged (it fails the CRC or does not decode here, so
+    /// its `seq` cannot be trusted) or names no `seq` (the device could not
+    /// verify a frame): maybe ours, maybe the leftover of an earlier attempt.
+    /// Re-sending is safe: the retry carries the same `seq`, so a device
+    /// that did apply the request answers the repeat from its cache
+    /// (PROTOCOL.md, exactly-once), and an extra answer is a stray frame
+    /// later. A damaged answer that comes sooner after the send than twice
+    /// the last clean round trip is most likely an earlier attempt's: the
+    /// re-send waits for that long, so the current attempt can still be
+    /// answered first.
+    fn wait_for(
+        &mut self,
+        seq: u32,
+        sent: Instant,
+        deadline: Instant,
+    ) -> Result<Wait<N>, LinkError> {
+        let silence = sent + self.options.timeout;
+        let guard = sent
+            + self
+                .round_trip
+                .map_or(Duration::ZERO, |r| r.saturating_mul(2))
+                .min(self.options.timeout);
+        let mut resend = false;
         let mut buf = [0u8; 512];
         loop {
             let now = Instant::now();
             if now >= deadline {
-                self.timeouts += 1;
-                return Ok(None);
+                return Ok(Wait::Deadline);
             }
-            let n = self
-                .transport
-                .recv(&mut buf, (deadline - now).min(Duration::from_millis(50)))?;
-            let mut resend = false;
-            for r in self.reader.feed::<N>(buf.get(..n).unwrap_or(&buf)) {
+            if resend && now >= guard {
+                return Ok(Wait::Resend);
+            }
+            if now >= silence {
+                self.stats.silent += 1;
+                return Ok(Wait::Resend);
+            }
+            let until = if resend { guard } else { silence }.min(deadline);
+            let wait = (until - now).clamp(Duration::from_millis(1), Duration::from_millis(50));
+            let n = self.transport.recv(&mut buf, wait)?;
+            for r in self
+                .reader
+                .feed::<N>(buf.get(..n).unwrap_or(&buf), Self::MAX_RESPONSE)
+            {
                 match r {
-                    Ok(Response { seq: Some(s), body }) if s == seq => return Ok(Some(body)),
-                    Ok(Response {
-                        seq: None,
-                        body: ResponseBody::Error(_),
-                    })
-                    | Err(_) => {
-                        self.stray_frames += 1;
+                    Ok(Response { seq: Some(s), body }) if s == seq => {
+                        return Ok(Wait::Answer(body))
+                    }
+                    Ok(Response { seq: None, .. }) => {
+                        self.stats.unverified += 1;
                         resend = true;
                     }
-                    Ok(_) => self.stray_frames += 1,
+                    Err(_) => {
+                        self.stats.damaged += 1;
+                        resend = true;
+                    }
+                    Ok(_) => self.stats.stray += 1,
                 }
-            }
-            if resend {
-                self.early_resends += 1;
-                return Ok(None);
             }
         }
     }
@@ -363,7 +532,9 @@ impl<T: Transport, const N: usize, const F: usize> Link<T, N, F> {
                 return Ok(all);
             }
             let n = self.transport.recv(&mut buf, Duration::from_millis(20))?;
-            let frames = self.reader.feed::<N>(buf.get(..n).unwrap_or(&buf));
+            let frames = self
+                .reader
+                .feed::<N>(buf.get(..n).unwrap_or(&buf), Self::MAX_RESPONSE);
             if !frames.is_empty() {
                 last = Instant::now();
                 all.extend(frames);
@@ -619,10 +790,10 @@ mod tests {
             inner: InProcess::new(service),
             armed: false,
         };
-        // A long timeout: waiting for it would show in `timeouts`.
+        // A long timeout: waiting for it would show in `silent`.
         let options = LinkOptions {
             timeout: Duration::from_secs(10),
-            retries: 2,
+            deadline: Duration::from_secs(30),
         };
         let mut link = Link::<_, 8, 8>::connect(line, options).unwrap();
         let mut local = Adapter::<8, 8, 8, 32>::new(config).unwrap();
@@ -640,7 +811,12 @@ mod tests {
         assert_eq!(bits(&report), bits(&local.observe(&outcome).unwrap()));
 
         // Each damaged answer was re-sent at once, without a timeout...
-        assert_eq!((link.early_resends, link.timeouts), (2, 0));
+        let ls = link.link_stats();
+        assert_eq!(
+            (ls.damaged, ls.silent, ls.most_attempts),
+            (2, 0, 2),
+            "{ls:?}"
+        );
         // ...with the same seq: answered from the cache, applied once.
         let stats = link.stats().unwrap();
         assert_eq!(stats.duplicates, 2, "{stats:?}");

@@ -117,6 +117,8 @@ enum Command {
         baud: u32,
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        link: LinkArgs,
     },
 }
 
@@ -200,6 +202,21 @@ enum QemuBoard {
     Mps2An386,
     #[value(name = "netduinoplus2")]
     Netduinoplus2,
+    #[value(name = "mps2-an500")]
+    Mps2An500,
+    #[value(name = "mps2-an385")]
+    Mps2An385,
+}
+
+impl QemuBoard {
+    fn name(self) -> &'static str {
+        match self {
+            QemuBoard::Mps2An386 => "mps2-an386",
+            QemuBoard::Netduinoplus2 => "netduinoplus2",
+            QemuBoard::Mps2An500 => "mps2-an500",
+            QemuBoard::Mps2An385 => "mps2-an385",
+        }
+    }
 }
 
 #[derive(Args)]
@@ -218,8 +235,9 @@ struct ReplayArgs {
     /// Replay on the firmware booted in QEMU.
     #[arg(long)]
     qemu: bool,
-    /// The QEMU machine for --qemu: mps2-an386 (the QEMU-board image) or
-    /// netduinoplus2 (the Nucleo-F446RE image, USART2 on the second serial port).
+    /// The QEMU machine for --qemu: mps2-an386 (the QEMU-board image, Cortex-M4F),
+    /// netduinoplus2 (the Nucleo-F446RE image, USART2 on the second serial port),
+    /// mps2-an500 (Cortex-M7) or mps2-an385 (Cortex-M3, soft float).
     #[arg(long, value_enum, default_value = "mps2-an386", requires = "qemu")]
     board: QemuBoard,
     /// Firmware ELF for --qemu (default: the one .ci/fw-build.sh built for the board).
@@ -234,6 +252,8 @@ struct ReplayArgs {
     /// Machine-readable result on stdout.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    link: LinkArgs,
 }
 
 #[derive(Args)]
@@ -266,6 +286,34 @@ struct BridgeArgs {
     /// new steps are appended to the same log.
     #[arg(long, value_name = "LOG")]
     resume: Option<PathBuf>,
+    #[command(flatten)]
+    link: LinkArgs,
+}
+
+/// The serial link's patience (`cgpi_host::link::LinkOptions`).
+#[derive(Args, Clone, Copy)]
+struct LinkArgs {
+    /// Seconds one request may take, every re-send included, before the link
+    /// gives up (a fatal `link` error).
+    #[arg(long, value_name = "SECS", default_value_t = LinkOptions::DEFAULT_DEADLINE.as_secs_f64())]
+    link_deadline: f64,
+    /// Seconds of silence after which a request is sent again (same seq).
+    #[arg(long, value_name = "SECS", default_value_t = LinkOptions::DEFAULT_TIMEOUT.as_secs_f64())]
+    link_timeout: f64,
+}
+
+impl LinkArgs {
+    fn options(self) -> Result<LinkOptions> {
+        let secs = |what: &str, v: f64| {
+            Duration::try_from_secs_f64(v)
+                .map_err(|_| Failure(2, format!("--{what} {v}: not a number of seconds")))
+        };
+        LinkOptions::new(
+            secs("link-timeout", self.link_timeout)?,
+            secs("link-deadline", self.link_deadline)?,
+        )
+        .map_err(|e| Failure(2, e))
+    }
 }
 
 /// A count that must be at least 1 (an empty episode suite has no result).
@@ -414,16 +462,11 @@ fn replay_on_device(args: &ReplayArgs, log: &StepLog) -> Result<()> {
     }
     let _qemu;
     let port = if args.qemu {
-        let board = match (args.board, &args.firmware) {
-            (QemuBoard::Mps2An386, Some(p)) => Board::mps2_an386(p.clone()),
-            (QemuBoard::Mps2An386, None) => Board::mps2_an386(
-                cgpi_host::qemu::find_firmware("cgpi-fw").map_err(|e| Failure(2, e))?,
-            ),
-            (QemuBoard::Netduinoplus2, Some(p)) => Board::netduinoplus2(p.clone()),
-            (QemuBoard::Netduinoplus2, None) => Board::netduinoplus2(
-                cgpi_host::qemu::find_nucleo_firmware().map_err(|e| Failure(2, e))?,
-            ),
-        };
+        let board = match &args.firmware {
+            Some(p) => Board::with_image(args.board.name(), p.clone()),
+            None => Board::by_name(args.board.name()),
+        }
+        .map_err(|e| Failure(2, e))?;
         let q = Qemu::boot(&board, false).map_err(|e| Failure(2, e))?;
         let pty = q.pty.clone();
         _qemu = Some(q);
@@ -435,10 +478,7 @@ fn replay_on_device(args: &ReplayArgs, log: &StepLog) -> Result<()> {
             .map(|p| p.display().to_string())
             .unwrap_or_default()
     };
-    let options = LinkOptions {
-        timeout: Duration::from_millis(1500),
-        retries: 6,
-    };
+    let options = args.link.options()?;
     let mut link: Link<SerialTransport, { firmware::N }, { firmware::F }> =
         Link::connect(SerialTransport::open(&port, args.baud)?, options)?;
     let what_if = match &args.config {
@@ -696,14 +736,15 @@ fn bridge(a: BridgeArgs) -> Result<()> {
         config,
         checkpoint_every: a.checkpoint_every,
         resume: a.resume,
+        link: a.link.options()?,
     })
     .map_err(|e| Failure(2, e))
 }
 
-fn info(device: PathBuf, baud: u32, json: bool) -> Result<()> {
+fn info(device: PathBuf, baud: u32, json: bool, link: LinkArgs) -> Result<()> {
     let port = device.display().to_string();
     let mut link: Link<SerialTransport, { firmware::N }, { firmware::F }> =
-        Link::connect(SerialTransport::open(&port, baud)?, LinkOptions::default())?;
+        Link::connect(SerialTransport::open(&port, baud)?, link.options()?)?;
     let info = link.hello()?;
     let stats = link.stats()?;
     if json {
@@ -795,7 +836,12 @@ fn main() -> ExitCode {
         Command::Inspect { log, json } => inspect(log, json),
         Command::Report { log, out } => report(log, out),
         Command::Bridge(a) => bridge(a),
-        Command::Info { device, baud, json } => info(device, baud, json),
+        Command::Info {
+            device,
+            baud,
+            json,
+            link,
+        } => info(device, baud, json, link),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -10,6 +10,10 @@
 //! * `mps2-an386`: the QEMU-board firmware (`cgpi-fw`, UART0, semihosting).
 //! * `netduinoplus2` (STM32F405): the Nucleo-F446RE binary unchanged; its
 //!   USART2 is QEMU's second serial port (`-serial null -serial pty`).
+//! * `mps2-an500` (Cortex-M7) and `mps2-an385` (Cortex-M3, soft float): the
+//!   same UART0 as `mps2-an386`, images `cgpi-fw-mps2-an500` and
+//!   `cgpi-fw-mps2-an385` next to the QEMU-board image
+//!   (`.ci/fw-build.sh images`).
 //!
 //! Every function here returns an error rather than panicking; the
 //! panicking conveniences for tests live in the `cgpi-tests` crate.
@@ -75,12 +79,18 @@ pub fn find_nucleo_firmware() -> Result<PathBuf, String> {
     if let Some(p) = from_env("CGPI_FW_NUCLEO", "") {
         return p;
     }
-    let p = find_firmware("cgpi-fw")?.with_file_name("cgpi-fw-nucleo");
+    find_image("cgpi-fw-nucleo")
+}
+
+/// A board's image `name` next to the QEMU-board image, where
+/// `.ci/fw-build.sh images` puts every image.
+pub fn find_image(name: &str) -> Result<PathBuf, String> {
+    let p = find_firmware("cgpi-fw")?.with_file_name(name);
     if p.exists() {
         Ok(p)
     } else {
         Err(format!(
-            "the Nucleo firmware {} is missing; build it with\n  .ci/fw-build.sh fw --release --no-default-features --features board-nucleo-f446re --bin cgpi-fw\nand copy target/.../release/cgpi-fw to that name (bash .ci/test.sh does this)",
+            "the firmware image {} is missing; build every image with\n  bash .ci/fw-build.sh images\n(bash .ci/test.sh does this)",
             p.display()
         ))
     }
@@ -127,6 +137,57 @@ impl Board {
             semihosting: true,
             elf,
         }
+    }
+
+    /// The Cortex-M7 image on `mps2-an500` (UART0).
+    pub fn mps2_an500(elf: PathBuf) -> Board {
+        Board {
+            name: "mps2-an500",
+            machine: "mps2-an500",
+            cpu: Some("cortex-m7"),
+            serial: &["-serial", "pty"],
+            semihosting: true,
+            elf,
+        }
+    }
+
+    /// The Cortex-M3 image (soft float) on `mps2-an385` (UART0).
+    pub fn mps2_an385(elf: PathBuf) -> Board {
+        Board {
+            name: "mps2-an385",
+            machine: "mps2-an385",
+            cpu: Some("cortex-m3"),
+            serial: &["-serial", "pty"],
+            semihosting: true,
+            elf,
+        }
+    }
+
+    /// The board called `name` (as `cgpi replay --board` spells it) with
+    /// its default image.
+    pub fn by_name(name: &str) -> Result<Board, String> {
+        Ok(match name {
+            "mps2-an386" => Board::mps2_an386(find_firmware("cgpi-fw")?),
+            "netduinoplus2" => Board::netduinoplus2(find_nucleo_firmware()?),
+            "mps2-an500" => Board::mps2_an500(find_image("cgpi-fw-mps2-an500")?),
+            "mps2-an385" => Board::mps2_an385(find_image("cgpi-fw-mps2-an385")?),
+            other => return Err(format!("no board {other:?}: one of {:?}", Board::NAMES)),
+        })
+    }
+
+    /// The boards' names.
+    pub const NAMES: [&'static str; 4] =
+        ["mps2-an386", "netduinoplus2", "mps2-an500", "mps2-an385"];
+
+    /// The board called `name` running `elf`.
+    pub fn with_image(name: &str, elf: PathBuf) -> Result<Board, String> {
+        Ok(match name {
+            "mps2-an386" => Board::mps2_an386(elf),
+            "netduinoplus2" => Board::netduinoplus2(elf),
+            "mps2-an500" => Board::mps2_an500(elf),
+            "mps2-an385" => Board::mps2_an385(elf),
+            other => return Err(format!("no board {other:?}: one of {:?}", Board::NAMES)),
+        })
     }
 
     /// The Nucleo-F446RE binary on `netduinoplus2` (USART2 = second serial).
@@ -346,8 +407,14 @@ impl Drop for Qemu {
 /// (deterministic), with a timeout; returns the exit code and everything
 /// printed on stderr (semihosting) and stdout.
 pub fn try_run_to_exit(elf: &Path, timeout: Duration) -> Result<(i32, String), String> {
+    try_run_board_to_exit(&Board::mps2_an386(elf.to_path_buf()), timeout)
+}
+
+/// [`try_run_to_exit`] on any semihosting board (the MPS2 images).
+pub fn try_run_board_to_exit(board: &Board, timeout: Duration) -> Result<(i32, String), String> {
     qemu_available()?;
-    let mut child = Board::mps2_an386(elf.to_path_buf())
+    let elf = board.elf.as_path();
+    let mut child = board
         .command("none")
         .args(["-serial", "null", "-icount", "shift=0"])
         .stdin(Stdio::null())

@@ -327,8 +327,11 @@ impl Adapter {
 
 /// A CGPI device (the firmware on a microcontroller, or under QEMU) over a
 /// serial port, with ``Adapter``'s methods plus ``info()``, ``stats()`` and
-/// ``reset()``. Requests time out after ``timeout`` seconds and are retried
-/// ``retries`` times with the same sequence number (never applied twice).
+/// ``reset()``. A request is sent again, with the same sequence number (so it
+/// is never applied twice), after ``timeout`` seconds of silence or at once
+/// when its answer arrives damaged, until an answer comes or ``deadline``
+/// seconds have passed (then ``DeviceTimeout``); ``stats()["link"]`` counts
+/// the attempts and damaged answers.
 /// The device's state is checkpointed every ``checkpoint_every`` steps (0:
 /// only at connect and after ``load_state``/``configure``/``reset``); after
 /// a device reboot the checkpoint is restored and the steps since re-sent
@@ -428,26 +431,31 @@ fn json_value<T: serde::Serialize>(py: Python<'_>, v: &T) -> PyResult<Py<PyAny>>
 #[pymethods]
 impl Device {
     #[new]
-    #[pyo3(signature = (port, baud = 115_200, timeout = 2.0, retries = 2, config = None, checkpoint_every = DEFAULT_CHECKPOINT_EVERY))]
+    #[pyo3(signature = (port, baud = 115_200, timeout = LinkOptions::DEFAULT_TIMEOUT.as_secs_f64(), deadline = LinkOptions::DEFAULT_DEADLINE.as_secs_f64(), config = None, checkpoint_every = DEFAULT_CHECKPOINT_EVERY))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         port: String,
         baud: u32,
         timeout: f64,
-        retries: u32,
+        deadline: f64,
         config: Option<&Bound<'_, PyAny>>,
         checkpoint_every: u32,
     ) -> PyResult<Self> {
-        if !(timeout.is_finite() && timeout > 0.0 && timeout < 3600.0) {
-            return Err(
-                Failure::input("timeout", "timeout: must be a positive number of seconds")
-                    .into_py(py),
-            );
-        }
-        let options = LinkOptions {
-            timeout: Duration::from_secs_f64(timeout),
-            retries,
+        let secs = |field: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 && v <= 3600.0 {
+                Ok(Duration::from_secs_f64(v))
+            } else {
+                Err(Failure::input(
+                    field,
+                    format!("{field}: must be a positive number of seconds, at most 3600"),
+                )
+                .into_py(py))
+            }
         };
+        let (t, d) = (secs("timeout", timeout)?, secs("deadline", deadline)?);
+        let options =
+            LinkOptions::new(t, d).map_err(|e| Failure::input("timeout", e).into_py(py))?;
         let p = port.clone();
         let inner = py
             .detach(move || connect(&p, baud, options, checkpoint_every))
@@ -589,13 +597,26 @@ impl Device {
     }
 
     /// The device's ``Stats`` since boot as a dict: frames, duplicates,
-    /// errors by kind, the adapter's counts.
+    /// errors by kind, the adapter's counts; and under ``"link"`` the host
+    /// link's counters since connect (requests, attempts, damaged and
+    /// unverified answers, stray answers, silent attempts, the most attempts
+    /// and the longest time one request took).
     fn stats(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
-        let stats = self.with(py, |i| match i {
-            Inner::Firmware(s) => Ok(s.backend.call::<_, 8, 8>(|l| Ok(l.stats()?))?),
-            Inner::Reference(s) => Ok(s.backend.call::<_, 16, 16>(|l| Ok(l.stats()?))?),
+        let (stats, link) = self.with(py, |i| match i {
+            Inner::Firmware(s) => {
+                let st = s.backend.call::<_, 8, 8>(|l| Ok(l.stats()?))?;
+                Ok((st, s.backend.engine.link_stats()))
+            }
+            Inner::Reference(s) => {
+                let st = s.backend.call::<_, 16, 16>(|l| Ok(l.stats()?))?;
+                Ok((st, s.backend.engine.link_stats()))
+            }
         })?;
-        json_value(py, &stats)
+        let mut v =
+            serde_json::to_value(stats).map_err(|e| Failure::Device(e.to_string()).into_py(py))?;
+        v["link"] =
+            serde_json::to_value(link).map_err(|e| Failure::Device(e.to_string()).into_py(py))?;
+        json_value(py, &v)
     }
 
     /// Closes the serial port; later calls raise ``DeviceError``.

@@ -17,7 +17,7 @@ from conftest import make_stream, run_stream
 
 @pytest.fixture(scope="module")
 def device(qemu):
-    d = cgpi.Device(qemu.pty, timeout=3.0, retries=4)
+    d = cgpi.Device(qemu.pty, timeout=3.0, deadline=30.0)
     yield d
     d.close()
 
@@ -103,7 +103,7 @@ def test_link_errors():
     master, slave = os.openpty()
     try:
         with pytest.raises(cgpi.DeviceTimeout):
-            cgpi.Device(os.ttyname(slave), timeout=0.2, retries=1)
+            cgpi.Device(os.ttyname(slave), timeout=0.2, deadline=0.5)
     finally:
         os.close(master)
         os.close(slave)

@@ -36,7 +36,7 @@ def test_device_recovers_from_reboots_bit_for_bit(rebootable):
     a = cgpi.Adapter("firmware", {"warmup": 2})
     want_scores, want_reports = run_stream(a, stream)
 
-    dev = cgpi.Device(rebootable.pty, timeout=3.0, retries=4)  # checkpoint_every=100
+    dev = cgpi.Device(rebootable.pty, timeout=3.0, deadline=30.0)  # checkpoint_every=100
     dev.configure({"warmup": 2})
     assert dev.recoveries == 0
     got_scores, got_reports = [], []
@@ -75,7 +75,7 @@ def test_device_recovers_to_an_uploaded_state(rebootable):
     run_stream(a, stream[:12])
     s = stream[12]
     a.decide(s.z0, s.features, s.evidence, stop=s.stop)
-    dev = cgpi.Device(rebootable.pty, timeout=3.0, retries=4, checkpoint_every=5)
+    dev = cgpi.Device(rebootable.pty, timeout=3.0, deadline=30.0, checkpoint_every=5)
     dev.load_state(a.state())
     rebootable.system_reset()
     with pytest.warns(RuntimeWarning, match="rebooted"):

@@ -60,39 +60,33 @@ impl Rng {
     }
 }
 
-/// The proxy: `inner` behind a damaged line, rebooted at scheduled sends.
-pub struct Faulty<T> {
-    pub inner: T,
+/// Seeded byte faults of one direction (or both) of a line: each byte is,
+/// with probability `p_byte`, flipped in one bit, dropped, preceded by an
+/// inserted random byte, or duplicated; bytes are never reordered.
+#[derive(Clone, Debug)]
+pub struct LineNoise {
     rng: Rng,
-    /// Probability that a byte (either direction) is damaged.
+    /// Probability that a byte is damaged.
     pub p_byte: f64,
-    /// Damage delimiters too (see the module docs).
+    /// Damage delimiters (0x00) too, and let a flip or an insertion create
+    /// one (see the module docs).
     pub delimiters: bool,
-    /// `(send index, event)`, sorted.
-    events: Vec<(u64, Event)>,
-    sends: u64,
     /// Bytes damaged so far.
     pub faults: u64,
-    /// Events applied so far, in order.
-    pub applied: Vec<(u64, Event)>,
 }
 
-impl<T: Transport + Resettable> Faulty<T> {
-    pub fn new(inner: T, seed: u64, p_byte: f64, mut events: Vec<(u64, Event)>) -> Self {
-        events.sort_by_key(|e| e.0);
-        Faulty {
-            inner,
+impl LineNoise {
+    pub fn new(seed: u64, p_byte: f64, delimiters: bool) -> Self {
+        LineNoise {
             rng: Rng(seed),
             p_byte,
-            delimiters: false,
-            events,
-            sends: 0,
+            delimiters,
             faults: 0,
-            applied: Vec::new(),
         }
     }
 
-    fn damage(&mut self, bytes: &[u8]) -> Vec<u8> {
+    /// `bytes` as they arrive at the other end.
+    pub fn damage(&mut self, bytes: &[u8]) -> Vec<u8> {
         let mut out = Vec::with_capacity(bytes.len() + 4);
         for &b in bytes {
             if b == 0 && !self.delimiters || self.rng.unit() >= self.p_byte {
@@ -100,7 +94,7 @@ impl<T: Transport + Resettable> Faulty<T> {
                 continue;
             }
             self.faults += 1;
-            match self.rng.below(3) {
+            match self.rng.below(4) {
                 0 => {
                     let mut x = b ^ (1 << self.rng.below(8));
                     if x == 0 && !self.delimiters {
@@ -109,13 +103,60 @@ impl<T: Transport + Resettable> Faulty<T> {
                     out.push(x);
                 }
                 1 => {} // dropped
+                2 => {
+                    let lo = u64::from(!self.delimiters);
+                    out.push((lo + self.rng.below(256 - lo)) as u8);
+                    out.push(b);
+                }
                 _ => {
-                    out.push(1 + self.rng.below(255) as u8);
+                    out.push(b);
                     out.push(b);
                 }
             }
         }
         out
+    }
+
+    /// The generator, for timing decisions that follow the same seed.
+    pub fn rng(&mut self) -> &mut Rng {
+        &mut self.rng
+    }
+}
+
+/// The proxy: `inner` behind a damaged line, rebooted at scheduled sends.
+pub struct Faulty<T> {
+    pub inner: T,
+    noise: LineNoise,
+    /// `(send index, event)`, sorted.
+    events: Vec<(u64, Event)>,
+    sends: u64,
+    /// Events applied so far, in order.
+    pub applied: Vec<(u64, Event)>,
+}
+
+impl<T: Transport + Resettable> Faulty<T> {
+    /// `inner` behind a line that damages bytes with probability `p_byte`,
+    /// delimiters too when `delimiters` is set.
+    pub fn new(
+        inner: T,
+        seed: u64,
+        p_byte: f64,
+        delimiters: bool,
+        mut events: Vec<(u64, Event)>,
+    ) -> Self {
+        events.sort_by_key(|e| e.0);
+        Faulty {
+            inner,
+            noise: LineNoise::new(seed, p_byte, delimiters),
+            events,
+            sends: 0,
+            applied: Vec::new(),
+        }
+    }
+
+    /// Bytes damaged so far.
+    pub fn faults(&self) -> u64 {
+        self.noise.faults
     }
 
     fn fire(&mut self, after: bool) -> io::Result<()> {
@@ -128,7 +169,7 @@ impl<T: Transport + Resettable> Faulty<T> {
             self.events.remove(0);
             if after {
                 // Let the device start on the request (a real reset lands anywhere).
-                std::thread::sleep(Duration::from_millis(self.rng.below(4)));
+                std::thread::sleep(Duration::from_millis(self.noise.rng().below(4)));
             }
             let r = match ev {
                 Event::ResetBefore | Event::ResetAfter => self.inner.warm_reset(),
@@ -150,7 +191,7 @@ impl<T: Transport + Resettable> Transport for Faulty<T> {
     fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
         self.sends += 1;
         self.fire(false)?;
-        let damaged = self.damage(bytes);
+        let damaged = self.noise.damage(bytes);
         self.inner.send(&damaged)?;
         self.fire(true)
     }
@@ -158,7 +199,7 @@ impl<T: Transport + Resettable> Transport for Faulty<T> {
     fn recv(&mut self, buf: &mut [u8], wait: Duration) -> io::Result<usize> {
         let mut tmp = vec![0u8; buf.len() / 2];
         let n = self.inner.recv(&mut tmp, wait)?;
-        let damaged = self.damage(&tmp[..n]);
+        let damaged = self.noise.damage(&tmp[..n]);
         let m = damaged.len().min(buf.len());
         buf[..m].copy_from_slice(&damaged[..m]);
         Ok(m)

@@ -3,11 +3,15 @@
 //! ([`firmware`], [`mps2_an386`], [`netduinoplus2`], [`boot`],
 //! [`run_to_exit`]), the `cgpi` binary ([`cgpi_bin`]), the deterministic
 //! step stream the on-device benchmark uses ([`stream`], one copy for every
-//! test), a faulty line with rebooting devices ([`faults`]) and both QEMU
-//! boards as resettable devices ([`board`]).
+//! test), a faulty line with rebooting devices ([`faults`]), the same
+//! faults on real ptys ([`relay`], also the `cgpi-relay` binary), the
+//! perception computer's deterministic bridge client ([`client`]) and both
+//! QEMU boards as resettable devices ([`board`]).
 
 pub mod board;
+pub mod client;
 pub mod faults;
+pub mod relay;
 pub use cgpi_test_stream as stream;
 
 pub use cgpi_host::qemu::*;

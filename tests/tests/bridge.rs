@@ -696,7 +696,7 @@ fn a_silent_device_ends_the_session_after_a_fatal_answer() {
     };
     let options = LinkOptions {
         timeout: Duration::from_millis(30),
-        retries: 1,
+        deadline: Duration::from_millis(60),
     };
     let link = Link::<_, 8, 8>::connect(transport, options).unwrap();
     let log = SharedLog::default();
@@ -707,7 +707,7 @@ fn a_silent_device_ends_the_session_after_a_fatal_answer() {
     let input = "{\"id\": 9, \"op\": \"decide\", \"candidates\": [{\"kind\": \"stop\", \"z0\": 0, \"features\": [0,0,0,0,0,0,0,0], \"evidence\": [0,0,0,0]}]}\n{\"op\": \"hello\"}\n";
     let mut out = Vec::new();
     let e = s.serve(Cursor::new(input), &mut out).unwrap_err();
-    assert!(e.contains("no response"), "{e}");
+    assert!(e.contains("no answer to request"), "{e}");
     let text = String::from_utf8(out).unwrap();
     assert_eq!(
         text.lines().count(),

@@ -7,7 +7,6 @@ use cgpi_tests::stream;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::time::Duration;
 
 use cgpi_core::profile::FirmwareAdapter;
 use cgpi_core::{Candidate, Config};
@@ -284,10 +283,7 @@ fn what_if_replays_use_the_file_and_bad_files_name_the_field() {
 fn logs_cross_between_the_firmware_and_the_host() {
     // Recorded on the firmware (QEMU, over the pty): replays identically in process.
     let qemu = cgpi_tests::boot(&cgpi_tests::mps2_an386());
-    let options = LinkOptions {
-        timeout: Duration::from_millis(1500),
-        retries: 6,
-    };
+    let options = LinkOptions::default();
     let mut link: Link<SerialTransport, 8, 8> =
         Link::connect(SerialTransport::open(&qemu.pty, 115_200).unwrap(), options).unwrap();
     link.configure(lively_config()).unwrap();

@@ -31,11 +31,8 @@ fn connect(qemu: &cgpi_tests::Qemu) -> DeviceLink {
     let transport =
         SerialTransport::open(&qemu.pty, 115_200).expect("open the pty as a serial port");
     // The first Hello may be sent before the firmware enabled its UART:
-    // the link's retries (same sequence number) cover that.
-    let options = LinkOptions {
-        timeout: Duration::from_millis(1500),
-        retries: 6,
-    };
+    // the link re-sends it (same sequence number) until its deadline.
+    let options = LinkOptions::default();
     Link::connect(transport, options).expect("handshake with the firmware")
 }
 

@@ -14,88 +14,19 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use cgpi_core::Candidate;
 use cgpi_host::bridge::{self, Session};
 use cgpi_host::engine::Recorder;
-use cgpi_host::json::JsonCandidate;
 use cgpi_host::link::{Link, LinkOptions, Transport};
-use cgpi_host::steplog::{LogCandidate, StepLog};
+use cgpi_host::steplog::StepLog;
 use cgpi_tests::board::Device;
+use cgpi_tests::client::Client;
 use cgpi_tests::faults::{Event, Faulty, Resettable, Rng, VirtualDevice};
-use cgpi_tests::stream::{lively_config, Stream};
+use cgpi_tests::stream::lively_config;
 use cgpi_tests::Board;
-use serde_json::{json, Value};
 
 const STEPS: usize = 2000;
-const EPISODE: usize = 25;
 /// Checkpoint interval of the faulty sessions (the default is 100).
 const K: u32 = 64;
-
-/// The perception computer: a deterministic client of the bridge.
-#[derive(Clone)]
-struct Client {
-    stream: Stream,
-    step: usize,
-    cands: [Candidate<8>; 8],
-    n: usize,
-    /// The next request is the observe of the last decide.
-    observe_next: bool,
-    begun: bool,
-    last_probs: Vec<f32>,
-}
-
-impl Client {
-    fn new() -> Self {
-        Client {
-            stream: Stream::new(0x5EED_0009),
-            step: 0,
-            cands: [Candidate::movement(0.0, [0.0; 8], [0.0; 4]); 8],
-            n: 0,
-            observe_next: false,
-            begun: false,
-            last_probs: Vec::new(),
-        }
-    }
-
-    /// The next request line.
-    fn request(&mut self) -> String {
-        if self.observe_next {
-            let o = self.stream.outcome(&self.cands[..self.n], &self.last_probs);
-            let mut v = json!({"op": "observe", "action": o.action, "id": self.step});
-            if let Some(g) = o.grounded {
-                v["grounded"] = json!(g.map(f64::from));
-            }
-            return v.to_string();
-        }
-        if self.step.is_multiple_of(EPISODE) && !self.begun {
-            self.begun = true;
-            return json!({"op": "begin_episode"}).to_string();
-        }
-        self.n = self.stream.step(&mut self.cands);
-        let c: Vec<JsonCandidate> = self.cands[..self.n]
-            .iter()
-            .map(|c| JsonCandidate::from(&LogCandidate::from_core(c)))
-            .collect();
-        json!({"op": "decide", "candidates": c, "id": self.step}).to_string()
-    }
-
-    /// Takes the answer to the last request.
-    fn answer(&mut self, line: &str) {
-        let v: Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{line}: {e}"));
-        assert_eq!(v["ok"], json!(true), "{line}");
-        if let Some(probs) = v["scores"]["probs"].as_array() {
-            self.last_probs = probs
-                .iter()
-                .map(|p| p.as_f64().unwrap_or(0.0) as f32)
-                .collect();
-            self.observe_next = true;
-        } else if v.get("report").is_some() {
-            self.observe_next = false;
-            self.begun = false;
-            self.step += 1;
-        }
-    }
-}
 
 /// Drives `session` until the client has made `until` steps; returns the answers.
 fn drive<E: bridge::BridgeEngine<8, 8>, W: std::io::Write>(
@@ -160,8 +91,8 @@ struct Run {
     faults: u64,
     applied: Vec<(u64, Event)>,
     log: StepLog,
-    /// Attempts that waited the whole link timeout, and attempts cut short
-    /// by a damaged or unverifiable answer (re-sent at once).
+    /// Attempts re-sent after the link's timeout of silence, and damaged or
+    /// unverifiable answers (each a re-send).
     timeouts: u64,
     early_resends: u64,
 }
@@ -178,10 +109,9 @@ fn faulty_session<T: Transport + Resettable>(
     crash_at: usize,
     log_path: &std::path::Path,
 ) -> Run {
-    let mut line = Faulty::new(device, seed, p_byte, events);
     // Delimiters are damaged too: no answer to an unverified (merged) frame
     // names a `seq` (PROTOCOL_VERSION 2, PROTOCOL.md), so the host re-sends.
-    line.delimiters = true;
+    let line = Faulty::new(device, seed, p_byte, true, events);
     let mut link = Link::<_, 8, 8>::connect(line, options).expect("handshake");
     link.configure(lively_config()).unwrap();
     let file = std::io::BufWriter::new(std::fs::File::create(log_path).unwrap());
@@ -196,7 +126,7 @@ fn faulty_session<T: Transport + Resettable>(
     answers.push(line.line);
     let mut recoveries = s.recorder_mut().recoveries;
     let link = s.into_engine();
-    let mut waits = (link.timeouts, link.early_resends);
+    let mut waits = link.link_stats();
     let transport = link.into_transport();
 
     // The bridge starts again with --resume: the device is brought to the
@@ -218,18 +148,19 @@ fn faulty_session<T: Transport + Resettable>(
     let digest = s.handle_line(r#"{"op":"digest"}"#).line;
     recoveries += s.recorder_mut().recoveries;
     let link = s.into_engine();
-    waits.0 += link.timeouts;
-    waits.1 += link.early_resends;
+    let more = link.link_stats();
+    waits.silent += more.silent;
+    waits.damaged += more.damaged + more.unverified;
     let line = link.into_transport();
     Run {
         answers,
         digest,
         recoveries,
-        faults: line.faults,
+        faults: line.faults(),
         applied: line.applied,
         log: StepLog::read(log_path).unwrap(),
-        timeouts: waits.0,
-        early_resends: waits.1,
+        timeouts: waits.silent,
+        early_resends: waits.damaged + waits.unverified,
     }
 }
 
@@ -259,7 +190,7 @@ fn in_process_reboots_faults_and_a_bridge_restart_change_no_answer() {
     let events = schedule(7, 4000, 8, 4);
     let options = LinkOptions {
         timeout: Duration::from_millis(20),
-        retries: 12,
+        deadline: Duration::from_secs(5),
     };
     let run = faulty_session(
         VirtualDevice::new(),
@@ -284,10 +215,7 @@ fn on_qemu(board: Board, seed: u64) {
     let name = board.name;
     let device = Device::boot(board).unwrap_or_else(|e| panic!("{name}: {e}"));
     let events = schedule(seed, 4000, 3, 2);
-    let options = LinkOptions {
-        timeout: Duration::from_millis(400),
-        retries: 20,
-    };
+    let options = LinkOptions::default();
     let run = faulty_session(
         device,
         seed,

@@ -120,8 +120,8 @@ class Device:
         self,
         port: str,
         baud: int = 115200,
-        timeout: float = 2.0,
-        retries: int = 2,
+        timeout: float = 0.5,
+        deadline: float = 10.0,
         config: ConfigLike = None,
         checkpoint_every: int = 100,
     ) -> None: ...
