@@ -721,10 +721,21 @@ fn run_on<E: BridgeEngine<N, F>>(
                     path.display()
                 )
             })?;
+            // The one line a resume writes (the ready line follows).
+            let cut = match &log.truncated {
+                Some(_) => format!(", a record cut off after byte {} dropped", log.complete_len),
+                None => String::new(),
+            };
             note(format_args!(
-                "resumed {}: {} steps logged; the device was restored to the last checkpoint and {resent} step(s) re-sent",
+                "resumed {}: {} step(s) logged{cut}; restored the checkpoint after step {} and re-sent {resent} step(s){}",
                 path.display(),
-                log.steps.len()
+                log.steps.len(),
+                log.last_checkpoint().0.steps,
+                if log.episode_begun {
+                    " and the episode begun after the last step"
+                } else {
+                    ""
+                }
             ));
             let session = Session::<E, BufWriter<File>, N, F>::with_recorder(recorder, device);
             (session, format!(", appending to {}", path.display()))

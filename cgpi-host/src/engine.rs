@@ -338,6 +338,9 @@ impl<E, W: Write> Recorder<E, W> {
             since.to_vec(),
             log.steps.len() as u64,
         );
+        // An episode begun after the last step (an episode record at the
+        // log's end) is begun again, and the next step records it.
+        rec.begin_next = log.episode_begun;
         rec.recover::<N, F>()?;
         Ok((rec, resent))
     }
@@ -377,13 +380,27 @@ impl<E, W: Write> Recorder<E, W> {
                 Err(e) if is_reboot(&e) && attempts < MAX_RECOVERIES => {
                     attempts += 1;
                     self.recover::<N, F>()?;
+                    let _ = writeln!(
+                        std::io::stderr(),
+                        "cgpi: the device rebooted; restored the checkpoint after step {} and re-sent {} step(s){}",
+                        self.checkpoint.steps,
+                        self.since.len(),
+                        if self.pending.is_some() {
+                            " and the pending decision"
+                        } else if self.begin_next {
+                            " and the begun episode"
+                        } else {
+                            ""
+                        }
+                    );
                 }
                 other => return other,
             }
         }
     }
 
-    /// Brings a rebooted engine back to where the recorder is.
+    /// Brings a rebooted engine back to where the recorder is (silently: the
+    /// caller says why it was needed).
     fn recover<const N: usize, const F: usize>(&mut self) -> Result<(), EngineError>
     where
         E: Engine<N, F>,
@@ -402,13 +419,6 @@ impl<E, W: Write> Recorder<E, W> {
             }
         }
         self.recoveries += 1;
-        let _ = writeln!(
-            std::io::stderr(),
-            "cgpi: the device rebooted; restored the checkpoint after step {} and re-sent {} step(s){}",
-            self.checkpoint.steps,
-            self.since.len(),
-            if self.pending.is_some() { " and the pending decision" } else { "" }
-        );
         Ok(())
     }
 
@@ -456,11 +466,19 @@ impl<E, W: Write> Recorder<E, W> {
         Ok(())
     }
 
+    /// Begins an episode on the engine, then records it (an episode record
+    /// in the log, see [`crate::steplog`]) before returning, so that an
+    /// acknowledged episode start survives a crash of the writer.
     pub fn begin_episode<const N: usize, const F: usize>(&mut self) -> Result<(), EngineError>
     where
         E: Engine<N, F>,
     {
         self.call::<_, N, F>(|e| e.begin_episode())?;
+        // In the log before the caller hears of it: a crash after this
+        // point leaves a log whose `--resume` begins the episode again.
+        if let Some(log) = self.log.as_mut() {
+            log.episode()?;
+        }
         self.begin_next = true;
         self.pending = None;
         Ok(())

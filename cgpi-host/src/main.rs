@@ -611,6 +611,8 @@ fn inspect(path: PathBuf, json: bool) -> Result<()> {
             summary.add(r, s.oracle.as_ref());
         }
     }
+    // An episode begun after the last step (an episode record at the end).
+    episodes += u64::from(log.episode_begun);
     let summary = summary.finish();
     let h = &log.header;
     if json {
@@ -619,6 +621,7 @@ fn inspect(path: PathBuf, json: bool) -> Result<()> {
             "version": h.version, "dims": h.dims, "writer": h.writer, "config": h.config,
             "initial_state_bytes": h.initial_state.len(),
             "steps": log.steps.len(), "episodes_begun": episodes,
+            "episode_begun_after_last_step": log.episode_begun,
             "steps_with_outputs": with_outputs, "steps_with_oracle": with_oracle,
             "truncated": log.truncated.as_ref().map(|t| t.to_string()),
             "summary": summary,
@@ -638,6 +641,9 @@ fn inspect(path: PathBuf, json: bool) -> Result<()> {
         );
         println!("config: {:?}", h.config);
         println!("{} steps, {episodes} episodes begun, {with_outputs} with outputs, {with_oracle} with oracle fields", log.steps.len());
+        if log.episode_begun {
+            println!("an episode was begun after the last step");
+        }
         if let Some(t) = &log.truncated {
             println!("TRUNCATED: {t}");
         }

@@ -156,7 +156,9 @@ fn cmp_report(step: usize, a: &UpdateReport, b: &UpdateReport) -> Option<Diverge
 /// Runs every step of `log` through `engine`, which must already be in the
 /// log's initial state (or, for a what-if replay, in the state to try).
 /// With `check`, compares each output bit for bit and stops at the first
-/// difference. Writes one JSON line per replayed step to `trace`.
+/// difference. Writes one JSON line per replayed step to `trace`. A log that
+/// ends with an episode record (an episode begun after its last step) has
+/// the episode begun last, so `final_digest` is the writer's last state.
 pub fn replay<const N: usize, const F: usize, E: Engine<N, F>>(
     engine: &mut E,
     log: &StepLog,
@@ -199,6 +201,11 @@ pub fn replay<const N: usize, const F: usize, E: Engine<N, F>>(
                 _ => unchecked += 1,
             }
         }
+    }
+    // An episode begun after the last step (the log ends with an episode
+    // record) is part of the state the writer left.
+    if log.episode_begun && divergence.is_none() {
+        engine.begin_episode()?;
     }
     Ok(ReplayResult {
         steps,

@@ -6,7 +6,7 @@
 //! # Format (version 2)
 //!
 //! ```text
-//! file    = magic record(header) (record(step) | record(checkpoint))*
+//! file    = magic record(header) (record(step) | record(checkpoint) | record(episode))*
 //! magic   = "CGPISTEP" (8 bytes)
 //! record  = len: u32 le | body: postcard, len bytes | crc32(body): u32 le
 //! ```
@@ -14,8 +14,23 @@
 //! Record kinds are told apart by the body's first byte: a step's body
 //! starts with its `begin_episode` flag (0 or 1, a postcard `bool`); a
 //! checkpoint's body is the byte [`CHECKPOINT_KIND`] (2) followed by a
-//! postcard [`Checkpoint`]. Readers that predate checkpoints refuse a log
-//! that has them (a step body cannot start with 2).
+//! postcard [`Checkpoint`]; an episode record's body is the single byte
+//! [`EPISODE_KIND`] (3). Readers that predate checkpoints or episode records
+//! refuse a log that has them (a step body cannot start with 2 or 3: they
+//! report a record that does not decode).
+//!
+//! An episode record says that an episode was begun: the [`crate::engine::Recorder`]
+//! writes it when the engine has begun the episode and before the caller
+//! (the bridge's client) is told, so that a begun episode survives a crash
+//! of the writer even when no step followed it. The next step record then
+//! has `begin_episode` set as well (a step record alone says everything a
+//! replay needs; the episode record only matters at the end of a log).
+//! Rules, checked by the reader: an episode record is followed by a step
+//! record with `begin_episode` set or by the end of the log (never by a
+//! checkpoint or another episode record). Logs without episode records
+//! (written before they existed, or by writers that never begin episodes
+//! outside a step, like the golden fixture) read as before: nothing in the
+//! format version changed.
 //!
 //! The header holds the format version, the numerics version
 //! ([`cgpi_core::NUMERICS_VERSION`] of the writer: a log of other numerics is
@@ -143,6 +158,9 @@ pub struct StepRecord {
 
 /// First body byte of a checkpoint record (a step's is 0 or 1).
 pub const CHECKPOINT_KIND: u8 = 2;
+
+/// The body of an episode record (a step's first byte is 0 or 1, a checkpoint's 2).
+pub const EPISODE_KIND: u8 = 3;
 
 /// The device state after `steps` step records: written by the bridge
 /// every K steps (`GetState`), so that a rebooted device, or a restarted
@@ -283,6 +301,12 @@ impl<W: Write> LogWriter<W> {
         self.record(step)
     }
 
+    /// Appends an episode record: an episode was begun, and the next step
+    /// record will say so too.
+    pub fn episode(&mut self) -> Result<(), LogError> {
+        self.raw_record(&[EPISODE_KIND])
+    }
+
     /// Appends a checkpoint record.
     pub fn checkpoint(&mut self, checkpoint: &Checkpoint) -> Result<(), LogError> {
         let mut body = vec![CHECKPOINT_KIND];
@@ -319,6 +343,9 @@ pub struct StepLog {
     pub steps: Vec<StepRecord>,
     /// Checkpoint records, in order (each says how many steps precede it).
     pub checkpoints: Vec<Checkpoint>,
+    /// The log ends with an episode record: an episode was begun after the
+    /// last step (a writer continuing the log must begin it on its engine).
+    pub episode_begun: bool,
     /// `Some` when the file ended in the middle of a record (the steps before it are intact).
     pub truncated: Option<LogError>,
     /// Bytes up to the end of the last complete record (where to append).
@@ -401,20 +428,48 @@ impl StepLog {
         }
         let mut steps = Vec::new();
         let mut checkpoints = Vec::new();
+        let mut episodes = 0usize;
+        let mut episode_begun = false;
         loop {
-            let index = steps.len() + checkpoints.len() + 1;
+            let index = steps.len() + checkpoints.len() + episodes + 1;
             let offset = pos as u64;
+            let out_of_place = |what: &str| LogError::Decode {
+                index,
+                offset,
+                reason: format!("{what} right after an episode record"),
+            };
             match read_record(bytes, &mut pos, index) {
                 Ok(None) => {
                     return Ok(StepLog {
                         header,
                         steps,
                         checkpoints,
+                        episode_begun,
                         truncated: None,
                         complete_len: offset,
                     })
                 }
+                Ok(Some(body)) if body.first() == Some(&EPISODE_KIND) => {
+                    if body.len() != 1 {
+                        return Err(LogError::Decode {
+                            index,
+                            offset,
+                            reason: format!(
+                                "an episode record of {} bytes (1 expected)",
+                                body.len()
+                            ),
+                        });
+                    }
+                    if episode_begun {
+                        return Err(out_of_place("an episode record"));
+                    }
+                    episodes += 1;
+                    episode_begun = true;
+                }
                 Ok(Some(body)) if body.first() == Some(&CHECKPOINT_KIND) => {
+                    if episode_begun {
+                        return Err(out_of_place("a checkpoint"));
+                    }
                     let checkpoint: Checkpoint =
                         postcard::from_bytes(&body[1..]).map_err(|e| LogError::Decode {
                             index,
@@ -441,6 +496,10 @@ impl StepLog {
                             offset,
                             reason: e.to_string(),
                         })?;
+                    if episode_begun && !step.begin_episode {
+                        return Err(out_of_place("a step that begins no episode"));
+                    }
+                    episode_begun = false;
                     steps.push(step);
                 }
                 Err(e @ LogError::Truncated { .. }) => {
@@ -448,6 +507,7 @@ impl StepLog {
                         header,
                         steps,
                         checkpoints,
+                        episode_begun,
                         truncated: Some(e),
                         complete_len: offset,
                     })
@@ -493,5 +553,98 @@ mod tests {
                 && msg.contains(&format!("numerics version {}", cgpi_core::NUMERICS_VERSION)),
             "{msg}"
         );
+    }
+
+    fn step(begin_episode: bool) -> StepRecord {
+        StepRecord {
+            begin_episode,
+            candidates: Vec::new(),
+            outcome: Outcome::stopped(0),
+            scores: None,
+            report: None,
+            oracle: None,
+        }
+    }
+
+    /// Records written in order: `s`/`S` a step without/with its episode
+    /// flag, `e` an episode record, `c` a checkpoint.
+    fn log_of(records: &str) -> Vec<u8> {
+        let mut w = LogWriter::new(Vec::new(), &header(cgpi_core::NUMERICS_VERSION)).unwrap();
+        let mut steps = 0;
+        for r in records.chars() {
+            match r {
+                's' | 'S' => {
+                    w.step(&step(r == 'S')).unwrap();
+                    steps += 1;
+                }
+                'e' => w.episode().unwrap(),
+                'c' => w
+                    .checkpoint(&Checkpoint {
+                        steps,
+                        digest: 0,
+                        state: Vec::new(),
+                    })
+                    .unwrap(),
+                _ => unreachable!(),
+            }
+        }
+        w.into_inner()
+    }
+
+    #[test]
+    fn an_episode_record_is_the_byte_3_and_is_followed_by_its_step_or_the_end() {
+        // The record: length 1, body [3], CRC of [3].
+        let bytes = log_of("e");
+        let header_len = bytes.len() - 9;
+        let mut want = 1u32.to_le_bytes().to_vec();
+        want.push(3);
+        want.extend(CRC.checksum(&[3]).to_le_bytes());
+        assert_eq!(&bytes[header_len..], &want[..]);
+
+        for (records, steps, begun) in [
+            ("", 0, false),
+            ("Ss", 2, false),
+            ("e", 0, true),
+            ("eS", 1, false),
+            ("Sse", 2, true),
+            ("SsceSs", 4, false),
+            ("eSsceSe", 3, true),
+        ] {
+            let log = StepLog::parse(&log_of(records)).unwrap_or_else(|e| panic!("{records}: {e}"));
+            assert_eq!(
+                (log.steps.len(), log.episode_begun, log.truncated.is_none()),
+                (steps, begun, true),
+                "{records}"
+            );
+            assert_eq!(log.complete_len, log_of(records).len() as u64);
+        }
+        // An episode record is followed by a step that begins the episode,
+        // or by the end: anything else is a log no writer produces.
+        for (records, index) in [("es", 2), ("Sees", 3), ("Sec", 3), ("SSesS", 4)] {
+            match StepLog::parse(&log_of(records)) {
+                Err(LogError::Decode {
+                    index: i, reason, ..
+                }) => {
+                    assert_eq!(i, index, "{records}: {reason}");
+                    assert!(reason.contains("after an episode record"), "{reason}");
+                }
+                other => panic!("{records}: {other:?}"),
+            }
+        }
+        // A cut-off record after an episode record keeps the episode.
+        let mut cut = log_of("Se");
+        cut.extend([9, 0, 0]);
+        let log = StepLog::parse(&cut).unwrap();
+        assert!(log.episode_begun && log.truncated.is_some());
+        // An episode record with a body longer than its kind byte.
+        let mut long = log_of("");
+        let body = [3u8, 0];
+        long.extend(2u32.to_le_bytes());
+        long.extend(body);
+        long.extend(CRC.checksum(&body).to_le_bytes());
+        assert!(matches!(
+            StepLog::parse(&long),
+            Err(LogError::Decode { index: 1, .. })
+        ));
     }
 }

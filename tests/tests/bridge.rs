@@ -873,3 +873,158 @@ fn the_python_example_client_runs() {
     assert_replays(&log_path);
     let _ = std::fs::remove_file(&log_path);
 }
+
+// ---------------------------------------------------------------- a crash after begin_episode
+
+/// The requests of step `i` of a client whose choices do not depend on the
+/// answers (so a list of lines is the whole client): an episode begins
+/// every 9 steps, and each step is one `decide` and one `observe`.
+fn crash_client_step(i: usize) -> Vec<String> {
+    let mut v = Vec::new();
+    if i.is_multiple_of(9) {
+        v.push(format!(r#"{{"id":"b{i}","op":"begin_episode"}}"#));
+    }
+    let z = (i % 7) as f32 * 0.4 - 1.0;
+    let f = (i % 5) as f32 * 0.25 - 0.5;
+    v.push(format!(
+        r#"{{"id":"d{i}","op":"decide","candidates":[{{"kind":"move","z0":{z},"features":[{f},0.5,-0.25,0,1,0,0,0.125],"evidence":[0.5,0,-0.5,0.25]}},{{"kind":"move","z0":0.2,"features":[0,{f},0,0,0,0.5,0,0],"evidence":[-0.5,0.25,0,0.5]}},{{"kind":"stop","z0":-0.5,"features":[0,0,0,0,0,0,0,0],"evidence":[0.75,0.5,0.5,0]}}]}}"#
+    ));
+    let action = i % 3;
+    if action == 2 {
+        v.push(format!(r#"{{"id":"o{i}","op":"observe","action":2}}"#));
+    } else {
+        v.push(format!(
+            r#"{{"id":"o{i}","op":"observe","action":{action},"grounded":[{f},0.25,-0.5,0.75]}}"#
+        ));
+    }
+    v
+}
+
+/// Issue 18 §2 item 1: the bridge is killed (SIGKILL) right after it
+/// acknowledged a `begin_episode` (and, in the second case, the `decide`
+/// after it), then started again with `--resume`. The client follows
+/// BRIDGE.md ("Device reboots and bridge restarts"): it re-sends only the
+/// request it has no answer for and its pending `decide`, never the
+/// acknowledged `begin_episode`. Every answer, the final digest and the
+/// log's replay equal the uninterrupted session's, under both episode
+/// protocols.
+#[test]
+fn an_acknowledged_begin_episode_survives_a_crash_and_resume() {
+    require_subcommand();
+    const STEPS: usize = 40;
+    // Step 27 begins the fourth episode; the adapter has adapted by then.
+    const CRASH: usize = 27;
+    for protocol in ["episode_reset", "continual"] {
+        let config_path = tmp(&format!("crash-{protocol}.toml"));
+        std::fs::write(
+            &config_path,
+            format!(
+                "delta_a = 0.05\ndelta_kl = 0.08\nwarmup = 3\nprotocol = \"{protocol}\"\n[optimizer]\nkind = \"adam\"\nlr = 0.05\n"
+            ),
+        )
+        .unwrap();
+        let config = config_path.to_str().unwrap();
+        let script: Vec<String> = (0..STEPS).flat_map(crash_client_step).collect();
+        let digest = r#"{"id":"end","op":"digest"}"#;
+
+        let one_log = tmp(&format!("crash-one-{protocol}.log"));
+        let mut one = BridgeProcess::spawn(&[
+            "bridge",
+            "--virtual",
+            "--config",
+            config,
+            "--log",
+            one_log.to_str().unwrap(),
+        ]);
+        let expected: Vec<String> = script
+            .iter()
+            .chain([&digest.to_string()])
+            .map(|l| one.call_line(l))
+            .collect();
+        let (status, err) = one.finish();
+        assert!(status.success(), "{err}");
+        assert!(
+            expected.iter().all(|a| a.contains(r#""ok":true"#)),
+            "{expected:?}"
+        );
+
+        // Lines up to and including the begin_episode of step CRASH, and
+        // then (second case) also its decide.
+        let begin_at = script
+            .iter()
+            .position(|l| l.contains(&format!(r#""id":"b{CRASH}""#)))
+            .unwrap();
+        for acknowledged in [begin_at + 1, begin_at + 2] {
+            let what = format!(
+                "{protocol}, crash after {}",
+                &script[acknowledged - 1][..12]
+            );
+            let log = tmp(&format!("crash-{protocol}-{acknowledged}.log"));
+            let log_arg = log.to_str().unwrap();
+            let mut first = BridgeProcess::spawn(&[
+                "bridge",
+                "--virtual",
+                "--config",
+                config,
+                "--log",
+                log_arg,
+                "--checkpoint-every",
+                "5",
+            ]);
+            let mut got: Vec<String> = script[..acknowledged]
+                .iter()
+                .map(|l| first.call_line(l))
+                .collect();
+            // The crash: no chance to write anything more.
+            first.child.kill().unwrap();
+            first.child.wait().unwrap();
+            drop(first);
+
+            let mut second = BridgeProcess::spawn(&[
+                "bridge",
+                "--virtual",
+                "--resume",
+                log_arg,
+                "--checkpoint-every",
+                "5",
+            ]);
+            // The client's pending decide (if it had one) is sent again:
+            // its answer must be the one it had.
+            let pending = script[acknowledged - 1].contains(r#""op":"decide""#);
+            if pending {
+                let again = second.call_line(&script[acknowledged - 1]);
+                assert_eq!(&again, got.last().unwrap(), "{what}: the re-sent decide");
+            }
+            got.extend(
+                script[acknowledged..]
+                    .iter()
+                    .chain([&digest.to_string()])
+                    .map(|l| second.call_line(l)),
+            );
+            let (status, err) = second.finish();
+            assert!(status.success(), "{what}: {err}");
+            assert_eq!(got.len(), expected.len());
+            for (i, (g, e)) in got.iter().zip(&expected).enumerate() {
+                assert_eq!(
+                    g,
+                    e,
+                    "{what}: answer {i} to {}",
+                    script.get(i).unwrap_or(&digest.to_string())
+                );
+            }
+            let read = StepLog::read(&log).unwrap();
+            let uninterrupted = StepLog::read(&one_log).unwrap();
+            assert_eq!(read.steps.len(), STEPS, "{what}");
+            let flags = |l: &StepLog| l.steps.iter().map(|s| s.begin_episode).collect::<Vec<_>>();
+            assert_eq!(flags(&read), flags(&uninterrupted), "{what}: episode flags");
+            assert_eq!(
+                flags(&read).iter().filter(|&&b| b).count(),
+                STEPS.div_ceil(9)
+            );
+            assert_replays(&log);
+            let _ = std::fs::remove_file(&log);
+        }
+        let _ = std::fs::remove_file(&one_log);
+        let _ = std::fs::remove_file(&config_path);
+    }
+}
