@@ -14,12 +14,14 @@
 //!   simulator of the `cgpi-sim` crate (which also holds the adaptation
 //!   summary and the SVG figures).
 //! * [`qemu`]: running the firmware under QEMU.
+//! * [`out`]: the commands' standard output, which may close early.
 
 pub mod bridge;
 pub mod config_file;
 pub mod engine;
 pub mod json;
 pub mod link;
+pub mod out;
 pub mod qemu;
 pub mod replay;
 pub mod report;

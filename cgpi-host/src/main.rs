@@ -19,6 +19,7 @@ use cgpi_host::qemu::{Board, Qemu};
 use cgpi_host::replay::replay;
 use cgpi_host::sim_commands as commands;
 use cgpi_host::steplog::StepLog;
+use cgpi_host::{out, outln};
 use cgpi_sim::agent::{PerceptionParams, Premises};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -327,6 +328,19 @@ fn report_replay(
     result: cgpi_host::replay::ReplayResult,
     what_if: Option<&Config>,
 ) -> Result<()> {
+    let printed = print_replay(args, &result, what_if);
+    // A divergence is the answer even when nobody reads the text (exit 1).
+    match (&result.divergence, printed) {
+        (Some(_), _) => Err(Failure(1, String::new())),
+        (None, printed) => Ok(printed?),
+    }
+}
+
+fn print_replay(
+    args: &ReplayArgs,
+    result: &cgpi_host::replay::ReplayResult,
+    what_if: Option<&Config>,
+) -> std::result::Result<(), cgpi_host::out::StdoutError> {
     if args.json {
         let v = serde_json::json!({
             "steps": result.steps,
@@ -338,29 +352,26 @@ fn report_replay(
             "what_if_config": what_if,
             "summary": result.summary,
         });
-        println!("{v}");
+        outln!("{v}")?;
     } else {
         if args.check {
             match &result.divergence {
-                None => println!("identical: {} steps replayed bit for bit", result.steps),
-                Some(d) => println!("DIVERGED at {d}"),
+                None => outln!("identical: {} steps replayed bit for bit", result.steps)?,
+                Some(d) => outln!("DIVERGED at {d}")?,
             }
             if result.unchecked > 0 {
-                println!(
+                outln!(
                     "({} steps had no logged outputs to compare)",
                     result.unchecked
-                );
+                )?;
             }
         } else {
-            println!("{} steps replayed", result.steps);
+            outln!("{} steps replayed", result.steps)?;
         }
-        print!("{}", result.summary.render());
-        println!("final state digest {:016x}", result.final_digest);
+        out!("{}", result.summary.render())?;
+        outln!("final state digest {:016x}", result.final_digest)?;
     }
-    match result.divergence {
-        Some(_) => Err(Failure(1, String::new())),
-        None => Ok(()),
-    }
+    Ok(())
 }
 
 /// Replays `log` on `engine` with a progress bar and the optional trace, then reports.
@@ -488,24 +499,29 @@ fn replay_cmd(args: ReplayArgs) -> Result<()> {
 
 fn export(log: PathBuf, output: Option<PathBuf>) -> Result<()> {
     let log = read_log(&log)?;
-    let mut out: Box<dyn Write> = match output {
-        Some(p) => Box::new(BufWriter::new(File::create(p)?)),
-        None => Box::new(BufWriter::new(io::stdout().lock())),
-    };
+    match output {
+        Some(p) => write_export(&log, &mut BufWriter::new(File::create(&p)?))
+            .map_err(|e| Failure(2, format!("{}: {e}", p.display()))),
+        None => write_export(&log, &mut BufWriter::new(io::stdout().lock()))
+            .map_err(|e| cgpi_host::out::note(e).into()),
+    }
+}
+
+fn write_export(log: &StepLog, out: &mut dyn Write) -> io::Result<()> {
+    let json = |e: serde_json::Error| io::Error::other(e.to_string());
     writeln!(
         out,
         "{}",
-        serde_json::to_string(&JsonHeader::from(&log.header))?
+        serde_json::to_string(&JsonHeader::from(&log.header)).map_err(json)?
     )?;
     for (i, s) in log.steps.iter().enumerate() {
         writeln!(
             out,
             "{}",
-            serde_json::to_string(&JsonStep::from_record(i, s))?
+            serde_json::to_string(&JsonStep::from_record(i, s)).map_err(json)?
         )?;
     }
-    out.flush()?;
-    Ok(())
+    out.flush()
 }
 
 fn import_with<const N: usize, const F: usize, const H: usize, const M: usize>(
@@ -592,7 +608,7 @@ fn report(path: PathBuf, out: PathBuf) -> Result<()> {
     let files = cgpi_host::report::write_report(&log, &path.display().to_string(), &out)
         .map_err(|e| Failure(1, e))?;
     if let Some(page) = files.last() {
-        println!("wrote {} ({} figures)", page.display(), files.len() - 1);
+        outln!("wrote {} ({} figures)", page.display(), files.len() - 1)?;
     }
     Ok(())
 }
@@ -626,28 +642,28 @@ fn inspect(path: PathBuf, json: bool) -> Result<()> {
             "truncated": log.truncated.as_ref().map(|t| t.to_string()),
             "summary": summary,
         });
-        println!("{v}");
+        outln!("{v}")?;
     } else {
-        println!(
+        outln!(
             "{}: CGPI step log v{}, written by {}",
             path.display(),
             h.version,
             h.writer
-        );
-        println!(
+        )?;
+        outln!(
             "dims [N, F, H, K, M] = {:?}, initial state {} bytes",
             h.dims,
             h.initial_state.len()
-        );
-        println!("config: {:?}", h.config);
-        println!("{} steps, {episodes} episodes begun, {with_outputs} with outputs, {with_oracle} with oracle fields", log.steps.len());
+        )?;
+        outln!("config: {:?}", h.config)?;
+        outln!("{} steps, {episodes} episodes begun, {with_outputs} with outputs, {with_oracle} with oracle fields", log.steps.len())?;
         if log.episode_begun {
-            println!("an episode was begun after the last step");
+            outln!("an episode was begun after the last step")?;
         }
         if let Some(t) = &log.truncated {
-            println!("TRUNCATED: {t}");
+            outln!("TRUNCATED: {t}")?;
         }
-        print!("{}", summary.render());
+        out!("{}", summary.render())?;
     }
     Ok(())
 }
@@ -724,25 +740,31 @@ fn info(device: PathBuf, baud: u32, json: bool) -> Result<()> {
                 "proposals": stats.proposals, "retained": stats.retained,
             }
         });
-        println!("{v}");
+        outln!("{v}")?;
     } else {
-        println!(
+        outln!(
             "{port}: CGPI device, protocol {}, numerics {}, firmware {:?}, boot {}",
-            info.protocol, info.numerics_version, info.firmware, info.boot
-        );
-        println!(
+            info.protocol,
+            info.numerics_version,
+            info.firmware,
+            info.boot
+        )?;
+        outln!(
             "dims [N, F, H, K, M] = {:?}; frames up to {} B in, {} B out",
-            info.dims, info.max_request_frame, info.max_response_frame
-        );
-        println!(
+            info.dims,
+            info.max_request_frame,
+            info.max_response_frame
+        )?;
+        outln!(
             "config digest {:016x}, state digest {:016x}",
-            info.config_digest, info.state_digest
-        );
-        println!(
+            info.config_digest,
+            info.state_digest
+        )?;
+        outln!(
             "frames ok {}, bad {}, repeated {}; decisions {}, observations {}, proposals {}, retained {}",
             stats.frames_ok, stats.frames_bad, stats.duplicates, stats.decisions, stats.observations, stats.proposals, stats.retained
-        );
-        println!("errors by code (PROTOCOL.md): {:?}", stats.errors);
+        )?;
+        outln!("errors by code (PROTOCOL.md): {:?}", stats.errors)?;
     }
     Ok(())
 }
@@ -805,6 +827,9 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // Standard output was closed by its reader (`cgpi replay LOG |
+        // head`): the command stopped there, as Unix tools do, quietly.
+        Err(Failure(2, _)) if cgpi_host::out::closed() => ExitCode::SUCCESS,
         Err(Failure(code, msg)) => {
             if !msg.is_empty() {
                 eprintln!("cgpi: {msg}");

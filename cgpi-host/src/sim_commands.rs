@@ -8,6 +8,8 @@ use std::io::{BufWriter, IsTerminal};
 use std::path::{Path, PathBuf};
 
 use cgpi_core::Config;
+
+use crate::outln;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 
@@ -145,11 +147,11 @@ pub fn demo(
 ) -> Result<(), String> {
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let (suite, opts, cfg) = builtin_setup(seed, episodes, perception, Config::default(), HORIZON);
-    println!(
+    outln!(
         "cgpi demo: {} episodes on {} unseen generated houses, seed {seed}",
         suite.stream.len(),
         suite.worlds.iter().filter(|w| !w.seen).count()
-    );
+    )?;
     let progress = bar(2 * suite.stream.len() as u64, "episodes");
     let frozen = MethodSpec {
         name: "frozen".into(),
@@ -188,7 +190,7 @@ pub fn demo(
             vec![score(&suite, seed, &cgpi_rec).map_err(|e| e.to_string())?],
         ),
     ];
-    println!("\n{}", render_tables(&rows));
+    outln!("\n{}", render_tables(&rows))?;
 
     // Plots a person would rather look at than read.
     let running = |rec| {
@@ -244,17 +246,17 @@ pub fn demo(
         serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?,
     )
     .map_err(|e| e.to_string())?;
-    println!(
+    outln!(
         "wrote {}, {}, {}, {}",
         log_path.display(),
         sum_path.display(),
         sr_path.display(),
         sc_path.display()
-    );
-    println!(
+    )?;
+    outln!(
         "replay it bit for bit: cgpi replay {} --check",
         log_path.display()
-    );
+    )?;
     Ok(())
 }
 
@@ -335,13 +337,13 @@ pub fn eval(
     progress.finish_and_clear();
     if json_out {
         let v = json!({ "suite": name, "seeds": seeds, "world": perception.premises, "perception": perception, "base_config": base, "rows": rows });
-        println!("{v}");
+        outln!("{v}")?;
     } else {
-        println!(
+        outln!(
             "{name}; world {}; seeds {seeds:?}; mean ± 95% interval over seeds\n",
             perception.premises
-        );
-        println!("{}", render_tables(&rows));
+        )?;
+        outln!("{}", render_tables(&rows))?;
     }
     Ok(())
 }
@@ -431,8 +433,8 @@ pub fn sweep(
         table += "\n";
     }
     progress.finish_and_clear();
-    println!("SR(CGPI) - SR(frozen), percentage points, mean ± 95% interval over seeds {seeds:?}, {episodes} episodes each\n");
-    println!("{table}");
+    outln!("SR(CGPI) - SR(frozen), percentage points, mean ± 95% interval over seeds {seeds:?}, {episodes} episodes each\n")?;
+    outln!("{table}")?;
     if let Some(dir) = out {
         std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
         let mut chart = LineChart::new(
@@ -449,7 +451,7 @@ pub fn sweep(
             serde_json::to_string_pretty(&rows_json).map_err(|e| e.to_string())?,
         )
         .map_err(|e| e.to_string())?;
-        println!("wrote {}/sweep.svg and sweep.json", dir.display());
+        outln!("wrote {}/sweep.svg and sweep.json", dir.display())?;
     }
     Ok(())
 }
@@ -515,16 +517,16 @@ pub fn tune(episodes: usize, seeds: &[u64], perception: PerceptionParams) -> Res
     }
     progress.finish_and_clear();
     for l in &lines {
-        println!("{l}");
+        outln!("{l}")?;
     }
     if let Some((spl, c)) = best {
-        println!(
+        outln!(
             "\nbest: delta_a = {}, delta_kl = {}, optimizer = {:?} (SPL {:.1}%)",
             c.delta_a,
             c.delta_kl,
             c.optimizer,
             100.0 * spl
-        );
+        )?;
     }
     Ok(())
 }
@@ -629,16 +631,16 @@ pub fn calibrate(o: &CalibrateOptions) -> Result<(), String> {
             "sections": sections.iter().map(|(role, name, seeds, m)| json!({"role": role, "source": name, "seeds": seeds, "measured": m.values.iter().map(|(k, v, c)| json!({"key": k, "per_seed": v, "ci95": c})).collect::<Vec<_>>()})).collect::<Vec<_>>(),
             "search": search_log,
         });
-        println!("{v}");
+        outln!("{v}")?;
         return Ok(());
     }
-    println!(
+    outln!(
         "world premises: calibrated; parameters:\n{}\n",
         serde_json::to_string_pretty(&params).map_err(|e| e.to_string())?
-    );
+    )?;
     for (role, name, seeds, m) in &sections {
-        println!("## {role}: {name}, seeds {seeds:?} (mean ± 95% interval over seeds)\n");
-        println!("| target | published | aim | measured | met |\n|---|---|---|---|---|");
+        outln!("## {role}: {name}, seeds {seeds:?} (mean ± 95% interval over seeds)\n")?;
+        outln!("| target | published | aim | measured | met |\n|---|---|---|---|---|")?;
         for t in TARGETS {
             let c = m.get(t.key);
             let (cell, met) = match c {
@@ -654,24 +656,30 @@ pub fn calibrate(o: &CalibrateOptions) -> Result<(), String> {
                 ),
                 None => ("n/a".into(), "n/a"),
             };
-            println!(
+            outln!(
                 "| {} | {} ({}) | {} ± {} | {} | {} |",
-                t.what, t.published, t.source, t.aim, t.tolerance, cell, met
-            );
+                t.what,
+                t.published,
+                t.source,
+                t.aim,
+                t.tolerance,
+                cell,
+                met
+            )?;
         }
-        println!("\n| prediction (not fitted) | published | measured |\n|---|---|---|");
+        outln!("\n| prediction (not fitted) | published | measured |\n|---|---|---|")?;
         for (k, what, published, src) in PREDICTED {
             let cell = m.get(k).map_or("n/a".into(), |c| {
                 fmt_ci(c, if k.starts_with("cpc") { 3 } else { 1 })
             });
-            println!("| {what} | {published} ({src}) | {cell} |");
+            outln!("| {what} | {published} ({src}) | {cell} |")?;
         }
         for k in ["wur_absolute_hypothesis", "wur_grounded_evidence"] {
             if let Some(c) = m.get(k) {
-                println!("| {k} (%) | | {} |", fmt_ci(c, 1));
+                outln!("| {k} (%) | | {} |", fmt_ci(c, 1))?;
             }
         }
-        println!();
+        outln!()?;
     }
     Ok(())
 }

@@ -1,0 +1,296 @@
+//! A closed standard output (issue 18 §4): `cgpi replay LOG | head` and the
+//! like. Every command of `cgpi --help` runs with a stdout whose reader has
+//! already gone (a pipe with its read end closed, so the first write fails
+//! with EPIPE, deterministically); none may panic (status 101, "failed
+//! printing to stdout"). The commands that print end quietly with status 0,
+//! as Unix tools end on a closed pipe; the bridge, whose stdout is its
+//! protocol, ends with status 2 and its error line (BRIDGE.md); commands
+//! that print nothing on stdout end as they would otherwise. The list of
+//! commands is read from `cgpi --help`, so a new command without a case
+//! here fails the test.
+
+use std::io::BufWriter;
+use std::path::PathBuf;
+use std::process::{Command, Output, Stdio};
+
+use cgpi_core::{Adapter, Candidate, Config, Outcome};
+use cgpi_host::engine::Recorder;
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cgpi-closed-stdout-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// `cgpi args` with `stdin` as input and a stdout nobody reads.
+fn run_closed(args: &[&str], stdin: &str) -> Output {
+    use std::io::Write;
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(writer)
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run cgpi");
+    if let Some(mut i) = child.stdin.take() {
+        let _ = i.write_all(stdin.as_bytes());
+    }
+    child.wait_with_output().expect("cgpi output")
+}
+
+/// The subcommands `cgpi --help` lists.
+fn commands() -> Vec<String> {
+    let help = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+        .arg("--help")
+        .output()
+        .unwrap();
+    let text = String::from_utf8(help.stdout).unwrap();
+    let list = text
+        .split_once("Commands:")
+        .and_then(|(_, rest)| rest.split_once("Options:"))
+        .map(|(list, _)| list)
+        .expect("a Commands: section in cgpi --help");
+    list.lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .map(String::from)
+        .collect()
+}
+
+/// A small step log of the firmware profile.
+fn log_file() -> String {
+    let path = tmp("small.cgpilog");
+    let file = std::fs::File::create(&path).unwrap();
+    let mut rec = Recorder::new::<8, 8>(
+        Adapter::<8, 8, 8, 32>::new(Config::default()).unwrap(),
+        Some(BufWriter::new(file)),
+        "closed stdout test",
+    )
+    .unwrap();
+    rec.begin_episode::<8, 8>().unwrap();
+    for i in 0..6 {
+        let c = [
+            Candidate::movement(0.3 * i as f32, [0.25; 8], [0.5, 0.0, -0.5, 0.25]),
+            Candidate::stop(-0.5, [0.0; 8], [0.75, 0.5, 0.5, 0.0]),
+        ];
+        rec.decide::<8, 8>(&c).unwrap();
+        rec.observe::<8, 8>(&Outcome::moved(0, [0.5, 0.0, -0.5, 0.25]))
+            .unwrap();
+    }
+    drop(rec);
+    path.to_str().unwrap().to_string()
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Expect {
+    /// Prints on stdout: ends quietly with status 0.
+    Quiet,
+    /// The bridge: status 2 with one line that says stdout failed.
+    BridgeError,
+    /// Prints nothing on stdout (here: status 2, a device that is not there).
+    Refused,
+}
+
+#[test]
+fn no_command_panics_on_a_closed_stdout() {
+    let log = log_file();
+    let jsonl = tmp("small.jsonl");
+    let export = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+        .args(["export", &log, "-o", jsonl.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(export.status.success());
+    let jsonl = jsonl.to_str().unwrap().to_string();
+    let imported = tmp("imported.cgpilog").to_str().unwrap().to_string();
+    let out_dir = tmp("out").to_str().unwrap().to_string();
+    let requests = "{\"op\":\"hello\"}\n{\"op\":\"digest\"}\n";
+    // Every command with arguments that make it print (small and fast).
+    let cases: Vec<(&str, Vec<&str>, &str, Expect)> = vec![
+        (
+            "demo",
+            vec!["demo", "--episodes", "2", "--out", &out_dir],
+            "",
+            Expect::Quiet,
+        ),
+        (
+            "eval",
+            vec![
+                "eval",
+                "--count",
+                "2",
+                "--seeds",
+                "1",
+                "--methods",
+                "frozen",
+            ],
+            "",
+            Expect::Quiet,
+        ),
+        (
+            "eval",
+            vec![
+                "eval",
+                "--count",
+                "2",
+                "--seeds",
+                "1",
+                "--methods",
+                "frozen,cgpi",
+                "--json",
+            ],
+            "",
+            Expect::Quiet,
+        ),
+        (
+            "sweep",
+            vec![
+                "sweep",
+                "--episodes",
+                "2",
+                "--seeds",
+                "1",
+                "--shifts",
+                "0",
+                "--noises",
+                "0.3",
+            ],
+            "",
+            Expect::Quiet,
+        ),
+        (
+            "calibrate",
+            vec![
+                "calibrate",
+                "--episodes",
+                "2",
+                "--r2r-episodes",
+                "2",
+                "--seeds",
+                "101",
+                "--report-seeds",
+                "1",
+            ],
+            "",
+            Expect::Quiet,
+        ),
+        (
+            "calibrate",
+            vec![
+                "calibrate",
+                "--episodes",
+                "2",
+                "--r2r-episodes",
+                "2",
+                "--seeds",
+                "101",
+                "--report-seeds",
+                "1",
+                "--json",
+            ],
+            "",
+            Expect::Quiet,
+        ),
+        (
+            "tune",
+            vec!["tune", "--episodes", "1", "--seeds", "101"],
+            "",
+            Expect::Quiet,
+        ),
+        ("replay", vec!["replay", &log], "", Expect::Quiet),
+        ("replay", vec!["replay", &log, "--check"], "", Expect::Quiet),
+        ("replay", vec!["replay", &log, "--json"], "", Expect::Quiet),
+        (
+            "replay",
+            vec!["replay", &log, "--check", "--json"],
+            "",
+            Expect::Quiet,
+        ),
+        ("export", vec!["export", &log], "", Expect::Quiet),
+        (
+            "import",
+            vec!["import", &jsonl, "-o", &imported],
+            "",
+            Expect::Quiet,
+        ),
+        (
+            "report",
+            vec!["report", &log, "--out", &out_dir],
+            "",
+            Expect::Quiet,
+        ),
+        ("inspect", vec!["inspect", &log], "", Expect::Quiet),
+        (
+            "inspect",
+            vec!["inspect", &log, "--json"],
+            "",
+            Expect::Quiet,
+        ),
+        (
+            "bridge",
+            vec!["bridge", "--virtual"],
+            requests,
+            Expect::BridgeError,
+        ),
+        (
+            "info",
+            vec!["info", "--device", "/nonexistent/cgpi-tty"],
+            "",
+            Expect::Refused,
+        ),
+        ("help", vec!["help"], "", Expect::Quiet),
+        ("help", vec!["help", "replay"], "", Expect::Quiet),
+        ("--help", vec!["--help"], "", Expect::Quiet),
+        ("--version", vec!["--version"], "", Expect::Quiet),
+    ];
+    for command in commands() {
+        assert!(
+            cases.iter().any(|(c, ..)| *c == command),
+            "`cgpi {command}` has no closed-stdout case here: add one"
+        );
+    }
+    for (_, args, stdin, expect) in &cases {
+        let o = run_closed(args, stdin);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !err.contains("panicked") && o.status.code() != Some(101),
+            "cgpi {args:?} panicked on a closed stdout:\n{err}"
+        );
+        match expect {
+            Expect::Quiet => {
+                assert_eq!(
+                    o.status.code(),
+                    Some(0),
+                    "cgpi {args:?}: {:?}\n{err}",
+                    o.status
+                );
+                assert!(
+                    !err.contains("Broken pipe") && !err.contains("standard output"),
+                    "cgpi {args:?}:\n{err}"
+                );
+            }
+            Expect::BridgeError => {
+                assert_eq!(
+                    o.status.code(),
+                    Some(2),
+                    "cgpi {args:?}: {:?}\n{err}",
+                    o.status
+                );
+                let last = err.lines().last().unwrap_or_default();
+                assert_eq!(
+                    last, "cgpi: writing responses: Broken pipe (os error 32)",
+                    "cgpi {args:?}:\n{err}"
+                );
+            }
+            Expect::Refused => {
+                assert_eq!(
+                    o.status.code(),
+                    Some(2),
+                    "cgpi {args:?}: {:?}\n{err}",
+                    o.status
+                );
+                assert_eq!(err.lines().count(), 1, "cgpi {args:?}:\n{err}");
+            }
+        }
+    }
+}
