@@ -27,6 +27,7 @@ use std::time::Duration;
 use cgpi_core::wire::{self, DeviceService, Info, Stats, PROTOCOL_VERSION};
 use cgpi_core::{Adapter, Config, Outcome};
 use serde::{Deserialize, Serialize};
+use serde_json::value::RawValue;
 use serde_json::{Map, Value};
 
 use crate::engine::{to_core, Engine, EngineError, Recorder};
@@ -186,17 +187,20 @@ pub fn connect_device(path: &str, baud: u32, config: Option<Config>) -> Result<D
     Ok(link)
 }
 
-/// Counters of a bridge session.
+/// Counters of a bridge session (BRIDGE.md, `stats`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct SessionCounts {
-    /// Lines received (including the one being answered).
+    /// Lines received by this bridge process (including the one being answered).
     pub requests: u64,
-    /// Lines answered with `"ok": false`.
+    /// Lines this bridge process answered with `"ok": false`.
     pub errors: u64,
-    /// Steps (observed decisions) recorded.
+    /// Steps (observed decisions) in the step log: after `--resume`, the
+    /// log's earlier steps included.
     pub steps: u64,
-    /// Episodes begun.
+    /// Episodes begun in the step log, the same way.
     pub episodes: u64,
+    /// Steps the log held when this bridge started (`--resume`; 0 otherwise).
+    pub resumed_steps: u64,
 }
 
 /// The device's `Info`, with digests as 16 hex digits.
@@ -344,9 +348,84 @@ fn fields_of<T: for<'de> Deserialize<'de>>(
         .map_err(|e| Failure::new("request", format!("`{op}`: {e}")))
 }
 
-/// Parses a line; the `id` is returned whenever the line is a JSON object.
-fn parse(line: &str) -> (Option<Value>, Result<Request, Failure>) {
-    if line.trim().is_empty() {
+/// A JSON value whose objects have no key twice (at any depth).
+struct Strict(Value);
+
+impl<'de> Deserialize<'de> for Strict {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(StrictVisitor).map(Strict)
+    }
+}
+
+struct StrictVisitor;
+
+impl<'de> serde::de::Visitor<'de> for StrictVisitor {
+    type Value = Value;
+
+    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("a JSON value")
+    }
+    fn visit_bool<E>(self, b: bool) -> Result<Value, E> {
+        Ok(Value::Bool(b))
+    }
+    fn visit_i64<E>(self, n: i64) -> Result<Value, E> {
+        Ok(Value::from(n))
+    }
+    fn visit_u64<E>(self, n: u64) -> Result<Value, E> {
+        Ok(Value::from(n))
+    }
+    fn visit_f64<E>(self, x: f64) -> Result<Value, E> {
+        Ok(Value::from(x))
+    }
+    fn visit_str<E>(self, s: &str) -> Result<Value, E> {
+        Ok(Value::String(s.to_string()))
+    }
+    fn visit_string<E>(self, s: String) -> Result<Value, E> {
+        Ok(Value::String(s))
+    }
+    fn visit_unit<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_none<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
+        let mut v = Vec::new();
+        while let Some(Strict(x)) = seq.next_element()? {
+            v.push(x);
+        }
+        Ok(Value::Array(v))
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<Value, A::Error> {
+        let mut m = Map::new();
+        while let Some(key) = map.next_key::<String>()? {
+            let Strict(value) = map.next_value()?;
+            if m.insert(key.clone(), value).is_some() {
+                return Err(serde::de::Error::custom(format!(
+                    "the key {key:?} appears twice"
+                )));
+            }
+        }
+        Ok(Value::Object(m))
+    }
+}
+
+fn some_raw<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Box<RawValue>>, D::Error> {
+    Box::<RawValue>::deserialize(d).map(Some)
+}
+
+/// The `id` of a request exactly as written (`null` included).
+#[derive(Deserialize)]
+struct RawId {
+    #[serde(default, deserialize_with = "some_raw")]
+    id: Option<Box<RawValue>>,
+}
+
+/// Parses a line; the `id` is returned, as written, whenever the line is
+/// a JSON object.
+fn parse(line: &str) -> (Option<Box<RawValue>>, Result<Request, Failure>) {
+    let line = line.trim();
+    if line.is_empty() {
         return (
             None,
             Err(Failure::new(
@@ -355,8 +434,8 @@ fn parse(line: &str) -> (Option<Value>, Result<Request, Failure>) {
             )),
         );
     }
-    let mut fields = match serde_json::from_str::<Value>(line) {
-        Ok(Value::Object(map)) => map,
+    let mut fields = match serde_json::from_str::<Strict>(line) {
+        Ok(Strict(Value::Object(map))) => map,
         Ok(_) => {
             return (
                 None,
@@ -364,18 +443,29 @@ fn parse(line: &str) -> (Option<Value>, Result<Request, Failure>) {
             )
         }
         Err(e) => {
+            // A duplicate key is well-formed JSON that a request may not be.
+            let what = if e.is_data() { "refused" } else { "not JSON" };
+            let text = e.to_string();
             let hint = if ["NaN", "Infinity"].iter().any(|w| line.contains(w)) {
                 " (write non-finite numbers as the strings \"NaN\", \"inf\", \"-inf\")"
+            } else if text.starts_with("number out of range") {
+                " (a double holds at most about 1.8e308 in magnitude: write larger numbers as the strings \"inf\" or \"-inf\")"
             } else {
                 ""
             };
             return (
                 None,
-                Err(Failure::new("parse", format!("not JSON: {e}{hint}"))),
+                Err(Failure::new("parse", format!("{what}: {text}{hint}"))),
             );
         }
     };
-    let id = fields.remove("id");
+    // The same line again, for the id's text: an integer beyond 2^53 or a
+    // float comes back exactly as the client wrote it.
+    let id = match serde_json::from_str::<RawId>(line) {
+        Ok(raw) => raw.id,
+        Err(e) => return (None, Err(Failure::new("parse", format!("not JSON: {e}")))),
+    };
+    fields.remove("id");
     let op = match fields.remove("op") {
         Some(Value::String(op)) => op,
         Some(other) => {
@@ -454,7 +544,7 @@ enum Body {
 #[derive(Serialize)]
 struct Response<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
-    id: Option<&'a Value>,
+    id: Option<&'a RawValue>,
     ok: bool,
     #[serde(flatten)]
     body: Body,
@@ -486,6 +576,8 @@ impl<E: BridgeEngine<N, F>, W: Write, const N: usize, const F: usize> Session<E,
         Session {
             counts: SessionCounts {
                 steps: recorder.steps(),
+                episodes: recorder.episodes(),
+                resumed_steps: recorder.steps(),
                 ..SessionCounts::default()
             },
             recorder,
@@ -523,10 +615,10 @@ impl<E: BridgeEngine<N, F>, W: Write, const N: usize, const F: usize> Session<E,
         self.counts.requests += 1;
         let (id, request) = parse(line);
         let result = request.and_then(|r| self.handle(r));
-        self.reply(id.as_ref(), result)
+        self.reply(id.as_deref(), result)
     }
 
-    fn reply(&mut self, id: Option<&Value>, result: Result<Body, Failure>) -> Reply {
+    fn reply(&mut self, id: Option<&RawValue>, result: Result<Body, Failure>) -> Reply {
         let (ok, body, fatal) = match result {
             Ok(body) => (true, body, None),
             Err(f) => {
@@ -572,7 +664,7 @@ impl<E: BridgeEngine<N, F>, W: Write, const N: usize, const F: usize> Session<E,
                     return Ok(Body::Begun { repeated: true });
                 }
                 self.recorder.begin_episode::<N, F>()?;
-                self.counts.episodes += 1;
+                self.counts.episodes = self.recorder.episodes();
                 Ok(Body::Begun { repeated: false })
             }
             Request::Decide(d) => {
@@ -795,12 +887,78 @@ pub fn run(opts: BridgeOptions) -> Result<(), String> {
 mod tests {
     use super::*;
 
+    // ERROR_KINDS and OPS are checked against BRIDGE.md's tables and
+    // examples by cgpi-host/tests/bridge_doc.rs.
+
+    fn session() -> Session<Adapter<N, F, H, M>, Vec<u8>, N, F> {
+        Session::new(Adapter::new(Config::default()).unwrap(), None, "test").unwrap()
+    }
+
     #[test]
-    fn error_kinds_are_documented_once() {
-        let mut k = ERROR_KINDS.to_vec();
-        k.sort_unstable();
-        k.dedup();
-        assert_eq!(k.len(), ERROR_KINDS.len());
+    fn a_key_twice_at_any_depth_is_a_parse_error_and_changes_nothing() {
+        let mut s = session();
+        let before = Adapter::digest(s.engine_mut());
+        let cand = r#"{"kind":"move","z0":0,"features":[0,0,0,0,0,0,0,0],"evidence":[0,0,0,0]}"#;
+        for line in [
+            r#"{"op":"digest","op":"stats"}"#.to_string(),
+            r#"{"id":1,"op":"digest","id":1}"#.to_string(),
+            format!(
+                r#"{{"op":"decide","candidates":[{}]}}"#,
+                cand.replace(r#""z0":0"#, r#""z0":0,"z0":1"#)
+            ),
+            r#"{"op":"observe","action":0,"oracle":{"progress":1,"progress":2,"distance_to_goal":0}}"#
+                .to_string(),
+            r#"{"id":{"a":1,"a":2},"op":"digest"}"#.to_string(),
+        ] {
+            let r = s.handle_line(&line);
+            assert!(
+                r.line.starts_with(r#"{"ok":false,"kind":"parse","error":"refused: the key "#)
+                    && r.line.contains("appears twice"),
+                "{line} -> {}",
+                r.line
+            );
+        }
+        assert_eq!(Adapter::digest(s.engine_mut()), before);
+        // The same candidate without the second key is decided.
+        let ok = s.handle_line(&format!(r#"{{"op":"decide","candidates":[{cand}]}}"#));
+        assert!(ok.line.starts_with(r#"{"ok":true,"scores""#), "{}", ok.line);
+        assert_eq!(s.counts().errors, 5);
+    }
+
+    #[test]
+    fn ids_come_back_exactly_as_written() {
+        let mut s = session();
+        for id in [
+            "12345678901234567890123",
+            "-0",
+            "1.0",
+            "1e2",
+            "0.1000000000000000055511151231257827",
+            "null",
+            "\"\\u00e9 \\\"x\\\"\"",
+            "[1, {\"b\": [true]}]",
+        ] {
+            let r = s.handle_line(&format!(r#"{{"id": {id}, "op": "digest"}}"#));
+            assert!(
+                r.line.starts_with(&format!(r#"{{"id":{id},"ok":true,"#)),
+                "{id} -> {}",
+                r.line
+            );
+        }
+        // A refused request echoes its id the same way; a parse error has none.
+        let r = s.handle_line(r#"{"id": 98765432109876543210, "op": "warp"}"#);
+        assert!(r
+            .line
+            .starts_with(r#"{"id":98765432109876543210,"ok":false,"kind":"request""#));
+        let r = s.handle_line(r#"{"id": 1e400, "op": "digest"}"#);
+        assert!(
+            r.line.starts_with(
+                r#"{"ok":false,"kind":"parse","error":"not JSON: number out of range"#
+            ),
+            "{}",
+            r.line
+        );
+        assert!(r.line.contains("\\\"inf\\\""), "{}", r.line);
     }
 
     #[test]

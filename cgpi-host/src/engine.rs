@@ -222,6 +222,8 @@ pub struct Recorder<E, W: Write> {
     since: Vec<StepRecord>,
     /// Steps recorded (in this log, including those before a `--resume`).
     steps: u64,
+    /// Episodes begun (the same way).
+    episodes: u64,
     checkpoint_every: u32,
     pending: Option<Pending>,
     begin_next: bool,
@@ -301,6 +303,7 @@ impl<E, W: Write> Recorder<E, W> {
             checkpoint,
             since,
             steps,
+            episodes: 0,
             checkpoint_every: DEFAULT_CHECKPOINT_EVERY,
             pending: None,
             begin_next: false,
@@ -341,6 +344,8 @@ impl<E, W: Write> Recorder<E, W> {
         // An episode begun after the last step (an episode record at the
         // log's end) is begun again, and the next step records it.
         rec.begin_next = log.episode_begun;
+        rec.episodes = log.steps.iter().filter(|s| s.begin_episode).count() as u64
+            + u64::from(log.episode_begun);
         rec.recover::<N, F>()?;
         Ok((rec, resent))
     }
@@ -353,6 +358,11 @@ impl<E, W: Write> Recorder<E, W> {
     /// Steps recorded so far.
     pub fn steps(&self) -> u64 {
         self.steps
+    }
+
+    /// Episodes begun so far (in this log, including those before a `--resume`).
+    pub fn episodes(&self) -> u64 {
+        self.episodes
     }
 
     /// True while a decision waits for its observe.
@@ -480,6 +490,7 @@ impl<E, W: Write> Recorder<E, W> {
             log.episode()?;
         }
         self.begin_next = true;
+        self.episodes += 1;
         self.pending = None;
         Ok(())
     }
