@@ -294,3 +294,63 @@ fn no_command_panics_on_a_closed_stdout() {
         }
     }
 }
+
+/// BRIDGE.md, "When the client stops reading" (issue 18 §2 item 12): the
+/// client reads two answers and closes its end; the bridge carries out the
+/// next request (an `observe`: a step, in the log) and cannot answer it:
+/// status 2, its error the last line of stderr, and the step in the log.
+#[test]
+fn the_bridge_logs_the_step_whose_answer_it_cannot_write() {
+    use std::io::{BufRead, BufReader, Write};
+    let log = tmp("unread.cgpilog");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+        .args(["bridge", "--virtual", "--log", log.to_str().unwrap()])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let mut answer = String::new();
+    for request in [
+        r#"{"op":"begin_episode"}"#,
+        r#"{"op":"decide","candidates":[{"kind":"move","z0":0.5,"features":[0,0,0,0,0,0,0,0],"evidence":[0.5,0,0,0]}]}"#,
+    ] {
+        writeln!(stdin, "{request}").unwrap();
+        answer.clear();
+        stdout.read_line(&mut answer).unwrap();
+        assert!(answer.starts_with(r#"{"ok":true"#), "{answer}");
+    }
+    drop(stdout);
+    writeln!(
+        stdin,
+        r#"{{"op":"observe","action":0,"grounded":[0.5,0,0,0]}}"#
+    )
+    .unwrap();
+    drop(stdin);
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(
+        err.lines().last(),
+        Some(documented_line("## When the client stops reading")),
+        "{err}"
+    );
+    let read = cgpi_host::steplog::StepLog::read(&log).unwrap();
+    assert_eq!(read.steps.len(), 1);
+    assert!(read.steps[0].begin_episode && !read.episode_begun);
+    assert_eq!(
+        read.steps[0].outcome,
+        Outcome::moved(0, [0.5, 0.0, 0.0, 0.0])
+    );
+}
+
+/// The first line of the first `text` block after `heading` in BRIDGE.md.
+fn documented_line(heading: &str) -> &'static str {
+    let doc: &'static str = include_str!("../BRIDGE.md");
+    doc.split_once(heading)
+        .and_then(|(_, rest)| rest.split_once("```text\n"))
+        .and_then(|(_, block)| block.lines().next())
+        .unwrap_or_else(|| panic!("BRIDGE.md has no text block after {heading:?}"))
+}

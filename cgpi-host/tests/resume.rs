@@ -114,17 +114,45 @@ fn a_resumed_bridge_answers_as_one_uninterrupted_session() {
             "--checkpoint-every",
             "32",
         ],
-        &(lines(CRASH, STEPS).join("\n") + "\n{\"op\":\"digest\"}\n"),
+        &("{\"op\":\"stats\"}\n".to_string()
+            + &lines(CRASH, STEPS).join("\n")
+            + "\n{\"op\":\"digest\"}\n"),
     );
+    // stderr: one line for the resume (no "device rebooted": none did),
+    // the ready line, the summary (issue 18 §2 item 8).
     let err = String::from_utf8_lossy(&b.stderr);
-    assert!(err.contains("resumed"), "{err}");
-    assert!(err.contains("re-sent 10 step(s)"), "{err}");
-    got.extend(
-        String::from_utf8(b.stdout)
-            .unwrap()
-            .lines()
-            .map(String::from),
+    let err_lines: Vec<&str> = err.lines().collect();
+    assert_eq!(err_lines.len(), 3, "{err}");
+    // BRIDGE.md's example of that line is this session's (a log named bridge.log).
+    let documented = include_str!("../BRIDGE.md")
+        .split_once("## After a crash")
+        .and_then(|(_, rest)| rest.split_once("```text\n"))
+        .and_then(|(_, block)| block.lines().next())
+        .unwrap();
+    assert_eq!(
+        err_lines[0],
+        documented.replace("bridge.log", &log.display().to_string())
     );
+    assert!(
+        err_lines[1].starts_with("cgpi bridge: serving virtual, appending to "),
+        "{err}"
+    );
+    assert!(!err.contains("rebooted"), "{err}");
+    let mut resumed = String::from_utf8(b.stdout)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect::<Vec<_>>();
+    // What survived (issue 18 §2 item 6): 170 steps; episodes began at
+    // steps 0, 20, ..., 160: 9 of them. Requests and errors are this
+    // process's.
+    let stats: serde_json::Value = serde_json::from_str(&resumed.remove(0)).unwrap();
+    assert_eq!(
+        stats["session"],
+        serde_json::json!({"requests": 1, "errors": 0, "steps": 170, "episodes": 9, "resumed_steps": 170}),
+        "{stats}"
+    );
+    got.extend(resumed);
     assert_eq!(got.len(), expected.len());
     for (i, (g, e)) in got.iter().zip(&expected).enumerate() {
         assert_eq!(g, e, "answer {i}");
