@@ -319,6 +319,25 @@ fn every_example_of_bridge_md_is_what_the_bridge_answers() {
     }
     assert!(checked >= 8, "{checked} tables checked");
 
+    // Two statements the examples alone do not pin (issue 18 §2 items 13
+    // and 14): what `--virtual` reports as `boot`, and that `state_digest`
+    // is the state now, not at the handshake.
+    let row = |name: &str| {
+        doc.lines()
+            .find(|l| l.starts_with(&format!("| `{name}` |")))
+            .unwrap_or_else(|| panic!("no row for {name}"))
+    };
+    assert!(
+        row("boot").contains("`--virtual` reports 0"),
+        "{}",
+        row("boot")
+    );
+    assert!(
+        row("state_digest").contains("now"),
+        "{}",
+        row("state_digest")
+    );
+
     // The ops, in the order of their sections.
     let headings: Vec<&str> = doc
         .lines()
