@@ -14,7 +14,7 @@
 //!   simulator of the `cgpi-sim` crate (which also holds the adaptation
 //!   summary and the SVG figures).
 //! * [`qemu`]: running the firmware under QEMU.
-//! * [`out`]: the commands' standard output, which may close early.
+//! * [`out`](mod@out): the commands' standard output, which may close early.
 
 pub mod bridge;
 pub mod config_file;

@@ -1,7 +1,7 @@
 //! Standard output of the `cgpi` commands, for which a closed stdout
 //! (`cgpi replay LOG | head -1`) is a way to end, not a panic.
 //!
-//! Owns: the [`outln!`](crate::outln) and [`out!`](crate::out) macros the
+//! Owns: the [`outln!`](crate::outln) and [`out!`](macro@crate::out) macros the
 //! commands print with instead of `println!`/`print!` (which panic when the
 //! reader has gone away), and the record that stdout was closed, which
 //! `main` turns into exit status 0 with nothing on stderr, as Unix tools
