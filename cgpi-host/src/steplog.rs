@@ -189,7 +189,9 @@ pub enum LogError {
         found: u16,
         expected: u16,
     },
-    /// Record `index` (0 = header) is cut off at byte `offset`.
+    /// Record `index` (0 = the header, then steps and checkpoints counted;
+    /// an episode record has the number of the step after it) is cut off at
+    /// byte `offset`.
     Truncated {
         index: usize,
         offset: u64,
@@ -428,10 +430,12 @@ impl StepLog {
         }
         let mut steps = Vec::new();
         let mut checkpoints = Vec::new();
-        let mut episodes = 0usize;
         let mut episode_begun = false;
         loop {
-            let index = steps.len() + checkpoints.len() + episodes + 1;
+            // Record numbers in errors count the header, the steps and the
+            // checkpoints; an episode record shares the number of the step
+            // it announces (so "step record 39" stays step 39).
+            let index = steps.len() + checkpoints.len() + 1;
             let offset = pos as u64;
             let out_of_place = |what: &str| LogError::Decode {
                 index,
@@ -463,7 +467,6 @@ impl StepLog {
                     if episode_begun {
                         return Err(out_of_place("an episode record"));
                     }
-                    episodes += 1;
                     episode_begun = true;
                 }
                 Ok(Some(body)) if body.first() == Some(&CHECKPOINT_KIND) => {
@@ -620,7 +623,7 @@ mod tests {
         }
         // An episode record is followed by a step that begins the episode,
         // or by the end: anything else is a log no writer produces.
-        for (records, index) in [("es", 2), ("Sees", 3), ("Sec", 3), ("SSesS", 4)] {
+        for (records, index) in [("es", 1), ("Sees", 2), ("Sec", 2), ("SSesS", 3)] {
             match StepLog::parse(&log_of(records)) {
                 Err(LogError::Decode {
                     index: i, reason, ..

@@ -224,13 +224,17 @@ fn damaged_logs_name_the_record() {
     assert!(text(&o).contains("not a CGPI step log"), "{}", text(&o));
 }
 
-/// Start offsets of the records (0 = header).
+/// Start offsets of the header and the step records (0 = header): the
+/// episode records the recorder writes before each episode's first step
+/// (body: the byte `EPISODE_KIND`) are skipped.
 fn record_offsets(bytes: &[u8]) -> Vec<usize> {
     let mut pos = 8;
     let mut v = Vec::new();
     while pos + 4 <= bytes.len() {
-        v.push(pos);
         let len = u32::from_le_bytes(bytes[pos..pos + 4].try_into().unwrap()) as usize;
+        if !(len == 1 && bytes[pos + 4] == cgpi_host::steplog::EPISODE_KIND) {
+            v.push(pos);
+        }
         pos += 4 + len + 4;
     }
     v
