@@ -167,7 +167,8 @@ struct Run {
 }
 
 /// The faulty session: `device` behind a damaged line with reboots, the
-/// bridge killed at step `crash_at` (with a decision pending) and resumed
+/// bridge killed at step `crash_at` (with a decision pending, and at an
+/// episode's first step its answered begin_episode before it) and resumed
 /// from its log.
 fn faulty_session<T: Transport + Resettable>(
     device: T,
@@ -189,18 +190,29 @@ fn faulty_session<T: Transport + Resettable>(
     s.recorder_mut().set_checkpoint_every(K);
     let mut client = Client::new();
     let mut answers = drive(&mut s, &mut client, crash_at);
-    // A decision is pending when the perception computer's bridge dies.
-    let before_crash = client.clone();
+    // A decision is pending when the perception computer's bridge dies. At
+    // an episode's first step, its begin_episode was answered before that
+    // decide (issue 18 §2 item 1): the client does not send it again.
+    let mut before_crash = client.clone();
     let line = s.handle_line(&client.request());
     client.answer(&line.line);
     answers.push(line.line);
+    if !client.observe_next {
+        before_crash = client.clone();
+        let line = s.handle_line(&client.request());
+        client.answer(&line.line);
+        answers.push(line.line);
+    }
+    assert!(client.observe_next, "a decision is pending at the crash");
     let mut recoveries = s.recorder_mut().recoveries;
     let link = s.into_engine();
     let mut waits = (link.timeouts, link.early_resends);
     let transport = link.into_transport();
 
     // The bridge starts again with --resume: the device is brought to the
-    // log's last state; the client repeats the decide it got no observe for.
+    // log's last state (an answered begin_episode included); the client
+    // repeats only the decide it got no observe for (BRIDGE.md, "After a
+    // crash").
     let log = StepLog::read(log_path).unwrap();
     assert_eq!(log.steps.len(), crash_at);
     let link = Link::<_, 8, 8>::connect(transport, options).expect("handshake after restart");
