@@ -2,10 +2,12 @@
 //! and the bridge.
 //!
 //! Owns: the JSON schema (documented in `cgpi-host/BRIDGE.md`) and exact
-//! float round-trips. Every `f32` is written as the decimal of its exact
-//! `f64` value (e.g. `0.1f32` as `0.10000000149011612`), which parses back
-//! to the same bits; NaN and infinities are written as the strings `"NaN"`,
-//! `"inf"` and `"-inf"`. Must not touch: the binary log format.
+//! float round-trips. Every `f32` is converted exactly to `f64` and written
+//! as the shortest decimal that parses back to that `f64` (e.g. `0.1f32` as
+//! `0.10000000149011612`; with an exponent below 1e-5 and from 1e16 on,
+//! e.g. `1.000000013351432e-10`), so it parses back to the same bits; NaN
+//! and infinities are written as the strings `"NaN"`, `"inf"` and `"-inf"`.
+//! Must not touch: the binary log format.
 
 use cgpi_core::{
     CandidateKind, CreditKind, Outcome, RollbackReason, SkipReason, UpdateOutcome, UpdateReport,
