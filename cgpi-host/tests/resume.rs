@@ -228,3 +228,109 @@ fn checkpoint_records_are_told_apart_by_their_first_byte() {
         other => panic!("{other:?}"),
     }
 }
+
+/// A log that ends with an episode record (an episode begun after its last
+/// step, issue 18 §2 item 1): `cgpi replay` begins that episode last, so
+/// its final digest is the writer's last state, here an adapter driven by
+/// hand through the same calls; `cgpi inspect` counts the episode.
+#[test]
+fn a_trailing_episode_record_is_replayed_and_inspected() {
+    use cgpi_core::{Adapter, Candidate, Config, Outcome};
+    let path = tmp("trailing-episode.log");
+    let mut local = Adapter::<8, 8, 8, 32>::new(Config::default()).unwrap();
+    {
+        let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+        let mut rec = cgpi_host::engine::Recorder::new::<8, 8>(
+            Adapter::<8, 8, 8, 32>::new(Config::default()).unwrap(),
+            Some(file),
+            "test",
+        )
+        .unwrap();
+        for i in 0..5 {
+            if i % 3 == 0 {
+                rec.begin_episode::<8, 8>().unwrap();
+                local.begin_episode();
+            }
+            let c = [
+                Candidate::movement(0.25 * i as f32, [0.5; 8], [0.5, 0.0, -0.5, 0.25]),
+                Candidate::stop(-0.5, [0.0; 8], [0.75, 0.5, 0.5, 0.0]),
+            ];
+            rec.decide::<8, 8>(&c).unwrap();
+            local.decide(&c).unwrap();
+            let o = Outcome::moved(0, [0.5, 0.25, -0.5, 0.25]);
+            rec.observe::<8, 8>(&o).unwrap();
+            local.observe(&o).unwrap();
+        }
+        rec.begin_episode::<8, 8>().unwrap();
+    }
+    let digest_without = local.digest();
+    local.begin_episode();
+    assert_ne!(
+        local.digest(),
+        digest_without,
+        "begin_episode moves the state"
+    );
+
+    let read = cgpi_host::steplog::StepLog::read(&path).unwrap();
+    assert_eq!((read.steps.len(), read.episode_begun), (5, true));
+    let replay = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+        .args(["replay", path.to_str().unwrap(), "--check", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        replay.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&replay.stdout).unwrap();
+    assert_eq!(v["final_digest"], format!("{:016x}", local.digest()), "{v}");
+    let inspect = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+        .args(["inspect", path.to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&inspect.stdout).unwrap();
+    assert_eq!(
+        (
+            v["episodes_begun"].clone(),
+            v["episode_begun_after_last_step"].clone()
+        ),
+        (serde_json::json!(3), serde_json::json!(true)),
+        "{v}"
+    );
+}
+
+/// A crash that cut the last record (issue 18 §2 item 6): the resume line
+/// says so, and `session.steps` tells the client how many steps survived.
+#[test]
+fn a_cut_record_is_reported_on_resume_and_session_steps_count_the_survivors() {
+    let log = tmp("cut.log");
+    bridge(
+        &["--virtual", "--log", log.to_str().unwrap()],
+        &(lines(0, 25).join("\n") + "\n"),
+    );
+    let bytes = std::fs::read(&log).unwrap();
+    // Cut 7 bytes off the last step record (step 24).
+    std::fs::write(&log, &bytes[..bytes.len() - 7]).unwrap();
+    let complete = cgpi_host::steplog::StepLog::read(&log)
+        .unwrap()
+        .complete_len;
+    let b = bridge(
+        &["--virtual", "--resume", log.to_str().unwrap()],
+        "{\"op\":\"stats\"}\n",
+    );
+    let err = String::from_utf8_lossy(&b.stderr);
+    assert_eq!(
+        err.lines().next().unwrap(),
+        format!(
+            "cgpi bridge: resumed {}: 24 step(s) logged, a record cut off after byte {complete} dropped; restored the checkpoint after step 0 and re-sent 24 step(s)",
+            log.display()
+        )
+    );
+    let stats: serde_json::Value = serde_json::from_slice(&b.stdout).unwrap();
+    // Episodes began at steps 0 and 20.
+    assert_eq!(
+        stats["session"],
+        serde_json::json!({"requests": 1, "errors": 0, "steps": 24, "episodes": 2, "resumed_steps": 24}),
+        "{stats}"
+    );
+}
