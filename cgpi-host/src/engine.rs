@@ -485,8 +485,12 @@ impl<E, W: Write> Recorder<E, W> {
     {
         self.call::<_, N, F>(|e| e.begin_episode())?;
         // In the log before the caller hears of it: a crash after this
-        // point leaves a log whose `--resume` begins the episode again.
-        if let Some(log) = self.log.as_mut() {
+        // point leaves a log whose `--resume` begins the episode again. A
+        // log holds at most one episode start per step (a step record has
+        // one flag): a second one before the next step is not written
+        // (the bridge does not even forward it, so that its log stays
+        // exactly what the device did).
+        if let (Some(log), false) = (self.log.as_mut(), self.begin_next) {
             log.episode()?;
         }
         self.begin_next = true;

@@ -334,3 +334,35 @@ fn a_cut_record_is_reported_on_resume_and_session_steps_count_the_survivors() {
         "{stats}"
     );
 }
+
+/// Two episode starts with no step between (which the bridge never
+/// forwards) still leave a readable log: one episode record.
+#[test]
+fn a_second_episode_start_before_a_step_writes_no_second_record() {
+    use cgpi_core::{Adapter, Config};
+    let mut out = Vec::new();
+    {
+        let mut rec = cgpi_host::engine::Recorder::new::<8, 8>(
+            Adapter::<8, 8, 8, 32>::new(Config::default()).unwrap(),
+            Some(&mut out),
+            "test",
+        )
+        .unwrap();
+        rec.begin_episode::<8, 8>().unwrap();
+        rec.begin_episode::<8, 8>().unwrap();
+    }
+    let header_only = {
+        let mut v = Vec::new();
+        cgpi_host::engine::Recorder::new::<8, 8>(
+            Adapter::<8, 8, 8, 32>::new(Config::default()).unwrap(),
+            Some(&mut v),
+            "test",
+        )
+        .unwrap();
+        v.len()
+    };
+    // One record of 4 + 1 + 4 bytes after the header.
+    assert_eq!(out.len(), header_only + 9);
+    let log = cgpi_host::steplog::StepLog::parse(&out).unwrap();
+    assert!(log.episode_begun && log.steps.is_empty());
+}
