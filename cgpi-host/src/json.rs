@@ -380,6 +380,14 @@ pub struct JsonHeader {
     pub initial_state: String,
     #[serde(default)]
     pub writer: String,
+    /// The log ends with an episode begun after its last step (an episode
+    /// record, see [`crate::steplog`]); absent when false.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub episode_begun_after_last_step: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 /// Lowercase hex of `bytes` (the `hex` crate).
@@ -415,6 +423,7 @@ impl From<&LogHeader> for JsonHeader {
             config: h.config,
             initial_state: hex(&h.initial_state),
             writer: h.writer.clone(),
+            episode_begun_after_last_step: false,
         }
     }
 }

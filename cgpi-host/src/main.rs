@@ -512,7 +512,11 @@ fn write_export(log: &StepLog, out: &mut dyn Write) -> io::Result<()> {
     writeln!(
         out,
         "{}",
-        serde_json::to_string(&JsonHeader::from(&log.header)).map_err(json)?
+        serde_json::to_string(&JsonHeader {
+            episode_begun_after_last_step: log.episode_begun,
+            ..JsonHeader::from(&log.header)
+        })
+        .map_err(json)?
     )?;
     for (i, s) in log.steps.iter().enumerate() {
         writeln!(
@@ -559,6 +563,11 @@ fn import_with<const N: usize, const F: usize, const H: usize, const M: usize>(
                 .record_step::<N, F>(&rec)
                 .map_err(|e| Failure(2, format!("step {i}: {e}")))?,
         );
+    }
+    if header.episode_begun_after_last_step {
+        recorder
+            .begin_episode::<N, F>()
+            .map_err(|e| Failure(2, format!("the episode begun after the last step: {e}")))?;
     }
     eprintln!(
         "cgpi: wrote {} steps ({} with computed outputs) to {}",

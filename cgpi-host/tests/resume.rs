@@ -297,6 +297,44 @@ fn a_trailing_episode_record_is_replayed_and_inspected() {
         (serde_json::json!(3), serde_json::json!(true)),
         "{v}"
     );
+    // `cgpi export` keeps it (a header field) and `cgpi import` writes it
+    // back: the round trip gives the same bytes.
+    let jsonl = tmp("trailing-episode.jsonl");
+    let back = tmp("trailing-episode-back.log");
+    for args in [
+        vec![
+            "export",
+            path.to_str().unwrap(),
+            "-o",
+            jsonl.to_str().unwrap(),
+        ],
+        vec![
+            "import",
+            jsonl.to_str().unwrap(),
+            "-o",
+            back.to_str().unwrap(),
+        ],
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let header = std::fs::read_to_string(&jsonl).unwrap();
+    assert!(
+        header
+            .lines()
+            .next()
+            .unwrap()
+            .contains(r#""episode_begun_after_last_step":true"#),
+        "{header}"
+    );
+    assert_eq!(std::fs::read(&back).unwrap(), std::fs::read(&path).unwrap());
 }
 
 /// A crash that cut the last record (issue 18 §2 item 6): the resume line
