@@ -222,6 +222,8 @@ pub struct Recorder<E, W: Write> {
     since: Vec<StepRecord>,
     /// Steps recorded (in this log, including those before a `--resume`).
     steps: u64,
+    /// Episodes begun (the same way).
+    episodes: u64,
     checkpoint_every: u32,
     pending: Option<Pending>,
     begin_next: bool,
@@ -301,6 +303,7 @@ impl<E, W: Write> Recorder<E, W> {
             checkpoint,
             since,
             steps,
+            episodes: 0,
             checkpoint_every: DEFAULT_CHECKPOINT_EVERY,
             pending: None,
             begin_next: false,
@@ -338,6 +341,11 @@ impl<E, W: Write> Recorder<E, W> {
             since.to_vec(),
             log.steps.len() as u64,
         );
+        // An episode begun after the last step (an episode record at the
+        // log's end) is begun again, and the next step records it.
+        rec.begin_next = log.episode_begun;
+        rec.episodes = log.steps.iter().filter(|s| s.begin_episode).count() as u64
+            + u64::from(log.episode_begun);
         rec.recover::<N, F>()?;
         Ok((rec, resent))
     }
@@ -350,6 +358,11 @@ impl<E, W: Write> Recorder<E, W> {
     /// Steps recorded so far.
     pub fn steps(&self) -> u64 {
         self.steps
+    }
+
+    /// Episodes begun so far (in this log, including those before a `--resume`).
+    pub fn episodes(&self) -> u64 {
+        self.episodes
     }
 
     /// True while a decision waits for its observe.
@@ -377,13 +390,27 @@ impl<E, W: Write> Recorder<E, W> {
                 Err(e) if is_reboot(&e) && attempts < MAX_RECOVERIES => {
                     attempts += 1;
                     self.recover::<N, F>()?;
+                    let _ = writeln!(
+                        std::io::stderr(),
+                        "cgpi: the device rebooted; restored the checkpoint after step {} and re-sent {} step(s){}",
+                        self.checkpoint.steps,
+                        self.since.len(),
+                        if self.pending.is_some() {
+                            " and the pending decision"
+                        } else if self.begin_next {
+                            " and the begun episode"
+                        } else {
+                            ""
+                        }
+                    );
                 }
                 other => return other,
             }
         }
     }
 
-    /// Brings a rebooted engine back to where the recorder is.
+    /// Brings a rebooted engine back to where the recorder is (silently: the
+    /// caller says why it was needed).
     fn recover<const N: usize, const F: usize>(&mut self) -> Result<(), EngineError>
     where
         E: Engine<N, F>,
@@ -402,13 +429,6 @@ impl<E, W: Write> Recorder<E, W> {
             }
         }
         self.recoveries += 1;
-        let _ = writeln!(
-            std::io::stderr(),
-            "cgpi: the device rebooted; restored the checkpoint after step {} and re-sent {} step(s){}",
-            self.checkpoint.steps,
-            self.since.len(),
-            if self.pending.is_some() { " and the pending decision" } else { "" }
-        );
         Ok(())
     }
 
@@ -456,12 +476,25 @@ impl<E, W: Write> Recorder<E, W> {
         Ok(())
     }
 
+    /// Begins an episode on the engine, then records it (an episode record
+    /// in the log, see [`crate::steplog`]) before returning, so that an
+    /// acknowledged episode start survives a crash of the writer.
     pub fn begin_episode<const N: usize, const F: usize>(&mut self) -> Result<(), EngineError>
     where
         E: Engine<N, F>,
     {
         self.call::<_, N, F>(|e| e.begin_episode())?;
+        // In the log before the caller hears of it: a crash after this
+        // point leaves a log whose `--resume` begins the episode again. A
+        // log holds at most one episode start per step (a step record has
+        // one flag): a second one before the next step is not written
+        // (the bridge does not even forward it, so that its log stays
+        // exactly what the device did).
+        if let (Some(log), false) = (self.log.as_mut(), self.begin_next) {
+            log.episode()?;
+        }
         self.begin_next = true;
+        self.episodes += 1;
         self.pending = None;
         Ok(())
     }

@@ -114,17 +114,45 @@ fn a_resumed_bridge_answers_as_one_uninterrupted_session() {
             "--checkpoint-every",
             "32",
         ],
-        &(lines(CRASH, STEPS).join("\n") + "\n{\"op\":\"digest\"}\n"),
+        &("{\"op\":\"stats\"}\n".to_string()
+            + &lines(CRASH, STEPS).join("\n")
+            + "\n{\"op\":\"digest\"}\n"),
     );
+    // stderr: one line for the resume (no "device rebooted": none did),
+    // the ready line, the summary (issue 18 §2 item 8).
     let err = String::from_utf8_lossy(&b.stderr);
-    assert!(err.contains("resumed"), "{err}");
-    assert!(err.contains("re-sent 10 step(s)"), "{err}");
-    got.extend(
-        String::from_utf8(b.stdout)
-            .unwrap()
-            .lines()
-            .map(String::from),
+    let err_lines: Vec<&str> = err.lines().collect();
+    assert_eq!(err_lines.len(), 3, "{err}");
+    // BRIDGE.md's example of that line is this session's (a log named bridge.log).
+    let documented = include_str!("../BRIDGE.md")
+        .split_once("## After a crash")
+        .and_then(|(_, rest)| rest.split_once("```text\n"))
+        .and_then(|(_, block)| block.lines().next())
+        .unwrap();
+    assert_eq!(
+        err_lines[0],
+        documented.replace("bridge.log", &log.display().to_string())
     );
+    assert!(
+        err_lines[1].starts_with("cgpi bridge: serving virtual, appending to "),
+        "{err}"
+    );
+    assert!(!err.contains("rebooted"), "{err}");
+    let mut resumed = String::from_utf8(b.stdout)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect::<Vec<_>>();
+    // What survived (issue 18 §2 item 6): 170 steps; episodes began at
+    // steps 0, 20, ..., 160: 9 of them. Requests and errors are this
+    // process's.
+    let stats: serde_json::Value = serde_json::from_str(&resumed.remove(0)).unwrap();
+    assert_eq!(
+        stats["session"],
+        serde_json::json!({"requests": 1, "errors": 0, "steps": 170, "episodes": 9, "resumed_steps": 170}),
+        "{stats}"
+    );
+    got.extend(resumed);
     assert_eq!(got.len(), expected.len());
     for (i, (g, e)) in got.iter().zip(&expected).enumerate() {
         assert_eq!(g, e, "answer {i}");
@@ -199,4 +227,180 @@ fn checkpoint_records_are_told_apart_by_their_first_byte() {
         Err(LogError::Decode { index: 2, .. }) => {}
         other => panic!("{other:?}"),
     }
+}
+
+/// A log that ends with an episode record (an episode begun after its last
+/// step, issue 18 §2 item 1): `cgpi replay` begins that episode last, so
+/// its final digest is the writer's last state, here an adapter driven by
+/// hand through the same calls; `cgpi inspect` counts the episode.
+#[test]
+fn a_trailing_episode_record_is_replayed_and_inspected() {
+    use cgpi_core::{Adapter, Candidate, Config, Outcome};
+    let path = tmp("trailing-episode.log");
+    let mut local = Adapter::<8, 8, 8, 32>::new(Config::default()).unwrap();
+    {
+        let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+        let mut rec = cgpi_host::engine::Recorder::new::<8, 8>(
+            Adapter::<8, 8, 8, 32>::new(Config::default()).unwrap(),
+            Some(file),
+            "test",
+        )
+        .unwrap();
+        for i in 0..5 {
+            if i % 3 == 0 {
+                rec.begin_episode::<8, 8>().unwrap();
+                local.begin_episode();
+            }
+            let c = [
+                Candidate::movement(0.25 * i as f32, [0.5; 8], [0.5, 0.0, -0.5, 0.25]),
+                Candidate::stop(-0.5, [0.0; 8], [0.75, 0.5, 0.5, 0.0]),
+            ];
+            rec.decide::<8, 8>(&c).unwrap();
+            local.decide(&c).unwrap();
+            let o = Outcome::moved(0, [0.5, 0.25, -0.5, 0.25]);
+            rec.observe::<8, 8>(&o).unwrap();
+            local.observe(&o).unwrap();
+        }
+        rec.begin_episode::<8, 8>().unwrap();
+    }
+    let digest_without = local.digest();
+    local.begin_episode();
+    assert_ne!(
+        local.digest(),
+        digest_without,
+        "begin_episode moves the state"
+    );
+
+    let read = cgpi_host::steplog::StepLog::read(&path).unwrap();
+    assert_eq!((read.steps.len(), read.episode_begun), (5, true));
+    let replay = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+        .args(["replay", path.to_str().unwrap(), "--check", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        replay.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&replay.stdout).unwrap();
+    assert_eq!(v["final_digest"], format!("{:016x}", local.digest()), "{v}");
+    let inspect = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+        .args(["inspect", path.to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&inspect.stdout).unwrap();
+    assert_eq!(
+        (
+            v["episodes_begun"].clone(),
+            v["episode_begun_after_last_step"].clone()
+        ),
+        (serde_json::json!(3), serde_json::json!(true)),
+        "{v}"
+    );
+    // `cgpi export` keeps it (a header field) and `cgpi import` writes it
+    // back: the round trip gives the same bytes.
+    let jsonl = tmp("trailing-episode.jsonl");
+    let back = tmp("trailing-episode-back.log");
+    for args in [
+        vec![
+            "export",
+            path.to_str().unwrap(),
+            "-o",
+            jsonl.to_str().unwrap(),
+        ],
+        vec![
+            "import",
+            jsonl.to_str().unwrap(),
+            "-o",
+            back.to_str().unwrap(),
+        ],
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_cgpi"))
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let header = std::fs::read_to_string(&jsonl).unwrap();
+    assert!(
+        header
+            .lines()
+            .next()
+            .unwrap()
+            .contains(r#""episode_begun_after_last_step":true"#),
+        "{header}"
+    );
+    assert_eq!(std::fs::read(&back).unwrap(), std::fs::read(&path).unwrap());
+}
+
+/// A crash that cut the last record (issue 18 §2 item 6): the resume line
+/// says so, and `session.steps` tells the client how many steps survived.
+#[test]
+fn a_cut_record_is_reported_on_resume_and_session_steps_count_the_survivors() {
+    let log = tmp("cut.log");
+    bridge(
+        &["--virtual", "--log", log.to_str().unwrap()],
+        &(lines(0, 25).join("\n") + "\n"),
+    );
+    let bytes = std::fs::read(&log).unwrap();
+    // Cut 7 bytes off the last step record (step 24).
+    std::fs::write(&log, &bytes[..bytes.len() - 7]).unwrap();
+    let complete = cgpi_host::steplog::StepLog::read(&log)
+        .unwrap()
+        .complete_len;
+    let b = bridge(
+        &["--virtual", "--resume", log.to_str().unwrap()],
+        "{\"op\":\"stats\"}\n",
+    );
+    let err = String::from_utf8_lossy(&b.stderr);
+    assert_eq!(
+        err.lines().next().unwrap(),
+        format!(
+            "cgpi bridge: resumed {}: 24 step(s) logged, a record cut off after byte {complete} dropped; restored the checkpoint after step 0 and re-sent 24 step(s)",
+            log.display()
+        )
+    );
+    let stats: serde_json::Value = serde_json::from_slice(&b.stdout).unwrap();
+    // Episodes began at steps 0 and 20.
+    assert_eq!(
+        stats["session"],
+        serde_json::json!({"requests": 1, "errors": 0, "steps": 24, "episodes": 2, "resumed_steps": 24}),
+        "{stats}"
+    );
+}
+
+/// Two episode starts with no step between (which the bridge never
+/// forwards) still leave a readable log: one episode record.
+#[test]
+fn a_second_episode_start_before_a_step_writes_no_second_record() {
+    use cgpi_core::{Adapter, Config};
+    let mut out = Vec::new();
+    {
+        let mut rec = cgpi_host::engine::Recorder::new::<8, 8>(
+            Adapter::<8, 8, 8, 32>::new(Config::default()).unwrap(),
+            Some(&mut out),
+            "test",
+        )
+        .unwrap();
+        rec.begin_episode::<8, 8>().unwrap();
+        rec.begin_episode::<8, 8>().unwrap();
+    }
+    let header_only = {
+        let mut v = Vec::new();
+        cgpi_host::engine::Recorder::new::<8, 8>(
+            Adapter::<8, 8, 8, 32>::new(Config::default()).unwrap(),
+            Some(&mut v),
+            "test",
+        )
+        .unwrap();
+        v.len()
+    };
+    // One record of 4 + 1 + 4 bytes after the header.
+    assert_eq!(out.len(), header_only + 9);
+    let log = cgpi_host::steplog::StepLog::parse(&out).unwrap();
+    assert!(log.episode_begun && log.steps.is_empty());
 }
