@@ -15,6 +15,8 @@
 //!   `cgpi_host::bridge::OPS`;
 //! * checks the options of "Starting it" against `cgpi bridge --help`.
 //!
+//! One value is not compared: `stats.link.longest_ms`, a wall-clock time.
+//!
 //! A new field in an answer (say a counter in `stats`) fails here until the
 //! document's example shows it and its table has a row for it: the failure
 //! prints the bridge's line to paste.
@@ -88,6 +90,21 @@ fn minify(text: &str) -> String {
             in_str = c == '"';
         }
     }
+    out
+}
+
+/// `text` with the digits after `"longest_ms":` (a wall-clock time, the one
+/// value of an answer that differs from run to run) replaced by `_`.
+fn wall_clock_blanked(text: &str) -> String {
+    const KEY: &str = "\"longest_ms\":";
+    let mut out = String::new();
+    let mut rest = text;
+    while let Some(i) = rest.find(KEY) {
+        out.push_str(&rest[..i + KEY.len()]);
+        rest = rest[i + KEY.len()..].trim_start_matches(|c: char| c.is_ascii_digit());
+        out.push('_');
+    }
+    out.push_str(rest);
     out
 }
 
@@ -259,7 +276,7 @@ fn every_example_of_bridge_md_is_what_the_bridge_answers() {
     let answers = bridge(&requests);
     let mut wrong = Vec::new();
     for ((q, a), got) in pairs.iter().zip(&answers) {
-        if minify(&a.text) != *got {
+        if wall_clock_blanked(&minify(&a.text)) != wall_clock_blanked(got) {
             wrong.push(format!(
                 "BRIDGE.md line {}: {}\n  documented: {}\n  the bridge: {got}",
                 a.line, q.text, a.text
