@@ -1,4 +1,4 @@
-//! The CGPI adapter: the identify–propose–verify–retain loop (`method.md` §1–§6).
+//! The CGPI adapter: the identify–propose–verify–retain loop (`docs/METHOD.md` §1–§6).
 //!
 //! Owns: the retained state `(phi_t, omega_t)`, the verification memory, the
 //! pending decision and the counters, and the order in which the other
@@ -26,7 +26,7 @@ use crate::step::{
 };
 
 /// The retained state: reranker parameters and optimiser state, which
-/// retention assigns together and rollback leaves together (`method.md` §3, §4).
+/// retention assigns together and rollback leaves together (`docs/METHOD.md` §3, §4).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct RetainedState<const F: usize, const H: usize> {
     pub params: Params<F, H>,
@@ -123,7 +123,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         self.pending.as_deref()
     }
 
-    /// Starts an episode (`method.md` §5). Drops an unfinished decision;
+    /// Starts an episode (`docs/METHOD.md` §5). Drops an unfinished decision;
     /// under `EpisodeReset` also returns to `phi0`, a fresh `omega` and an
     /// empty memory.
     pub fn begin_episode(&mut self) {
@@ -157,7 +157,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         Ok(scores)
     }
 
-    /// Phase 1 (`method.md` §1): scores the offered candidates with the
+    /// Phase 1 (`docs/METHOD.md` §1): scores the offered candidates with the
     /// adapted policy and remembers the step until [`Adapter::observe`].
     /// A new `decide` replaces an unobserved one.
     pub fn decide(&mut self, candidates: &[Candidate<F>]) -> Result<Scores<N>, DecideError> {
@@ -172,7 +172,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         Ok(scores)
     }
 
-    /// Phase 2 (`method.md` §2–§4): credit for the executed action, at most
+    /// Phase 2 (`docs/METHOD.md` §2–§4): credit for the executed action, at most
     /// one proposal, its verification, retention or rollback, then insertion
     /// into the verification memory.
     pub fn observe(&mut self, outcome: &Outcome) -> Result<UpdateReport, ObserveError> {
@@ -180,7 +180,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
     }
 
     /// [`Adapter::observe`], also handing back the candidate `(phi+, omega+)`
-    /// it proposed and verified (`method.md` §3–§4): `Some` exactly when the
+    /// it proposed and verified (`docs/METHOD.md` §3–§4): `Some` exactly when the
     /// report's outcome is a proposal, retained or rolled back (a rolled-back
     /// candidate may be non-finite), `None` when the proposal was skipped.
     /// Score a step under it with [`Params::policy`].
@@ -344,7 +344,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         }
     }
 
-    /// Movement credit of the configured variant (`method.md` §2 table).
+    /// Movement credit of the configured variant (`docs/METHOD.md` §2.3).
     fn movement_credit(
         &self,
         candidates: &[Candidate<F>],

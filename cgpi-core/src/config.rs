@@ -5,7 +5,7 @@
 //! configuration, so the numeric code downstream never re-checks ranges.
 //! Must not touch: any adapter state.
 //!
-//! The defaults are the project's reference values: `method.md` fixes the
+//! The defaults are the project's reference values: `docs/METHOD.md` fixes the
 //! equations but not the numbers, so they are stated here once and every other
 //! crate (firmware, host, simulator) takes them from [`Config::default`].
 //! `delta_kl`, `delta_a` and the learning rate were chosen by the grid search
@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::step::K;
 
-/// Proposal signal of `method.md` §2 (paper Table 5).
+/// Proposal signal of `docs/METHOD.md` §2 (paper Table 5).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 #[serde(rename_all = "snake_case")]
 pub enum SignalVariant {
@@ -31,7 +31,7 @@ pub enum SignalVariant {
     Cgpi,
 }
 
-/// Adaptation protocol of `method.md` §5.
+/// Adaptation protocol of `docs/METHOD.md` §5.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 #[serde(rename_all = "snake_case")]
 pub enum Protocol {
@@ -41,7 +41,7 @@ pub enum Protocol {
     EpisodeReset,
 }
 
-/// The optimiser that turns a proposal gradient into a candidate (`method.md` §3).
+/// The optimiser that turns a proposal gradient into a candidate (`docs/METHOD.md` §3).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub enum Optimizer {
     /// `phi+ = phi - lr * g`.
@@ -56,7 +56,7 @@ pub enum Optimizer {
 }
 
 /// Source-domain evidence statistics for `nrm(x)_k = (x_k - mu_k) / (sigma_k + eps)`
-/// (`method.md` §2, paper Eq. 3). Fixed for the whole deployment.
+/// (`docs/METHOD.md` §2, paper Eq. 3). Fixed for the whole deployment.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct EvidenceStats {
     pub mu: [f32; K],
@@ -87,7 +87,7 @@ impl Ablation {
     };
 }
 
-/// Every hyperparameter of `method.md` §1–§5.
+/// Every hyperparameter of `docs/METHOD.md` §1–§5.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct Config {
     /// Seed of the platform-independent PRNG that draws `W1` of `phi0` (§1).

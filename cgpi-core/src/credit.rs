@@ -1,4 +1,4 @@
-//! Signed decision credit (`method.md` §2, paper Eq. 2–4).
+//! Signed decision credit (`docs/METHOD.md` §2, paper Eq. 2–4).
 //!
 //! Owns: evidence normalisation, the movement-only reference `b`, the
 //! movement signal in its four variants, the conservative STOP credit and
@@ -15,7 +15,7 @@ use crate::step::{Candidate, CandidateKind, Evidence, K};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 #[serde(rename_all = "snake_case")]
 pub enum CreditKind {
-    /// Movement credit (§2 table), gated by `movement_credit`.
+    /// Movement credit (`docs/METHOD.md` §2.3), gated by `movement_credit`.
     Movement,
     /// STOP credit (§2), gated by `stop_credit`.
     Stop,
@@ -63,7 +63,7 @@ pub fn movement_reference<const F: usize>(
     Some(b)
 }
 
-/// The movement proposal signal `A` of the configured variant (§2 table).
+/// The movement proposal signal `A` of the configured variant (`docs/METHOD.md` §2.3).
 ///
 /// `hypothesis` is `nrm(h_a)`, `grounded` is `nrm(e)`, `reference` is `b`.
 pub fn movement_signal(

@@ -1,4 +1,4 @@
-//! The analytic proposal gradient (`method.md` §3) against central finite
+//! The analytic proposal gradient (`docs/METHOD.md` §3) against central finite
 //! differences of an f64 loss written here from the spec, and the optimiser
 //! steps against their formulas.
 //!
@@ -153,7 +153,7 @@ fn analytic_gradient_matches_finite_differences() {
 
 #[test]
 fn gradient_at_phi0_only_reaches_the_output_layer() {
-    // w2 = 0 at phi0, so dr/dW1 = dr/db1 = 0 (method.md §1): only w2 and b2 move first.
+    // w2 = 0 at phi0, so dr/dW1 = dr/db1 = 0 (docs/METHOD.md §1): only w2 and b2 move first.
     let mut rng = Rng::new(3);
     let cfg = Config::default();
     let step = random_step(&mut rng, 0.0);
@@ -181,7 +181,7 @@ fn gradient_at_phi0_only_reaches_the_output_layer() {
     }
 }
 
-/// Adam by the formula of method.md §3, in f64, for one scalar.
+/// Adam by the formula of docs/METHOD.md §3, in f64, for one scalar.
 #[allow(clippy::too_many_arguments)]
 fn adam64(
     phi: f64,

@@ -4,7 +4,7 @@
 //! (plus STOP) at every step. CGPI adapts a tiny residual reranker on top of
 //! those scores at test time, without any reward, in an
 //! *identify – propose – verify – retain* loop. This crate is that loop,
-//! exactly as pinned down by `shared/spec/method.md` (cited below as §N),
+//! exactly as pinned down by `docs/METHOD.md` (cited below as §N),
 //! in `#![no_std]` Rust with no allocator and no `unsafe`, so the same code
 //! runs on a robot's Cortex-M4F companion microcontroller and on a desk.
 //!

@@ -1,6 +1,6 @@
 //! Deterministic transcendentals: `tanh`, `exp` and `log` of an `f32`.
 //!
-//! Owns: the three functions the method needs (`method.md` §1: the reranker's
+//! Owns: the three functions the method needs (`docs/METHOD.md` §1: the reranker's
 //! `tanh`, the softmax's `exp` and `log`), written only with IEEE 754 `+ - * /`,
 //! comparisons, integer conversions and bit manipulation. No `mul_add`, no
 //! table, no call into `libm` or the platform: Rust neither fuses nor

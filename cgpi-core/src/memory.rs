@@ -1,5 +1,5 @@
 //! The verification memory `V` and the verification objective `J`
-//! (`method.md` §4, paper Eq. 7).
+//! (`docs/METHOD.md` §4, paper Eq. 7).
 //!
 //! Owns: a ring buffer of at most `M` credit-supported interactions, each
 //! holding the step's `(z0_j, f_j)`, the executed index and `Ahat`; and

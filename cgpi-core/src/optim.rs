@@ -1,5 +1,5 @@
 //! The optimiser step that turns a proposal gradient into a candidate
-//! (`method.md` §3): SGD and Adam, written out by hand.
+//! (`docs/METHOD.md` §3): SGD and Adam, written out by hand.
 //!
 //! Owns: [`OptimizerState`] (`omega`) and [`optimizer_step`].
 //! Must not touch: the retained state. A step reads `(phi_t, omega_t)` and
@@ -39,7 +39,7 @@ impl<const F: usize, const H: usize> OptimizerState<F, H> {
     }
 }
 
-/// One optimiser step (`method.md` §3):
+/// One optimiser step (`docs/METHOD.md` §3):
 ///
 /// ```text
 /// SGD:  phi+ = phi - lr g

@@ -1,5 +1,5 @@
 //! The frozen policy `pi0`, the adapted policy `pit` and the drift `D`
-//! (`method.md` §1, paper Eq. 1 and §2.3).
+//! (`docs/METHOD.md` §1, paper Eq. 1 and §2.3).
 //!
 //! Owns: max-subtracted log-softmax, the evaluation of the adapted policy of
 //! one state under given parameters, and the drift.

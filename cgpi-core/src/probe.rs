@@ -3,7 +3,7 @@
 //! that [`Adapter::observe_verified`](crate::Adapter::observe_verified)
 //! hands back), the gradient of a loss on the adapted logits, and one
 //! optimiser step. Simulators use them for the counterfactual rollouts of
-//! `method.md` §7 and for baselines on the same reranker.
+//! `docs/METHOD.md` §7 and for baselines on the same reranker.
 //!
 //! Owns: a read-only view of one step's adapted policy ([`StepPolicy`]).
 //! Must not touch: any adapter; everything here is a pure function of its
@@ -17,7 +17,7 @@ use crate::policy::{evaluate, PolicyEval};
 use crate::reranker::Params;
 use crate::step::{validate_step, Candidate, DecideError};
 
-/// The adapted policy of one step under given parameters (`method.md` §1,
+/// The adapted policy of one step under given parameters (`docs/METHOD.md` §1,
 /// paper Eq. 1), with the activations a gradient needs. Built by
 /// [`Params::policy`].
 #[derive(Clone, Copy, Debug)]
@@ -63,7 +63,7 @@ impl<const N: usize, const H: usize> StepPolicy<N, H> {
         self.eval.log_pit()
     }
 
-    /// `D(phi; s)` (`method.md` §1).
+    /// `D(phi; s)` (`docs/METHOD.md` §1).
     pub fn drift(&self) -> f32 {
         self.eval.drift
     }
@@ -95,7 +95,7 @@ impl<const N: usize, const H: usize> StepPolicy<N, H> {
 
 impl<const F: usize, const H: usize> RetainedState<F, H> {
     /// One optimiser step from this state with gradient `grad`
-    /// (`method.md` §3): `(phi+, omega+)`. Not checked for finiteness.
+    /// (`docs/METHOD.md` §3): `(phi+, omega+)`. Not checked for finiteness.
     pub fn step(&self, optimizer: &Optimizer, grad: &Params<F, H>) -> RetainedState<F, H> {
         let (params, optimizer) = optimizer_step(optimizer, &self.params, &self.optimizer, grad);
         RetainedState { params, optimizer }
@@ -130,7 +130,7 @@ mod tests {
 
     /// The candidate `observe_verified` hands back is the one the old
     /// recomputation path finds from the state before the step: the proposal
-    /// gradient at the retained parameters and one optimiser step (`method.md`
+    /// gradient at the retained parameters and one optimiser step (`docs/METHOD.md`
     /// §3); it becomes the retained state exactly when the report says
     /// "retained", and nothing is handed back for a skipped proposal.
     #[test]

@@ -1,4 +1,4 @@
-//! Update proposal (`method.md` §3, paper Eq. 5–6).
+//! Update proposal (`docs/METHOD.md` §3, paper Eq. 5–6).
 //!
 //! Owns: the proposal gate, the proposal loss
 //! `L(phi) = -Ahat log pit(a) + lambda_KL D(phi; s) + lambda_reg ||phi||^2`
@@ -13,7 +13,7 @@ use crate::config::Config;
 use crate::policy::PolicyEval;
 use crate::reranker::Params;
 
-/// Why no candidate was proposed (`method.md` §6). The gate checks them in
+/// Why no candidate was proposed (`docs/METHOD.md` §6). The gate checks them in
 /// the order of §3: `WeakCredit`, `Drifted`, then `Disabled`. (The variant
 /// order is the wire encoding and stays as it is.)
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
@@ -39,7 +39,7 @@ impl SkipReason {
 }
 
 /// The proposal gate `m_prop` of paper Eq. 5 with the ablation switch, in
-/// the order `method.md` §3 lists the conditions: `|A| >= delta_A`,
+/// the order `docs/METHOD.md` §3 lists the conditions: `|A| >= delta_A`,
 /// `D(phi_t; s_t) <= delta_KL`, the credit kind enabled.
 ///
 /// The comparisons are written negated so that a NaN credit or drift fails the gate.
@@ -57,7 +57,7 @@ pub fn gate(enabled: bool, credit: f32, drift: f32, config: &Config) -> Result<(
     Ok(())
 }
 
-/// `dL/dphi` (`method.md` §3), given the policy evaluated at `params`:
+/// `dL/dphi` (`docs/METHOD.md` §3), given the policy evaluated at `params`:
 ///
 /// ```text
 /// dL/dzt_j = -Ahat (1[j = a] - pit_j) + lambda_KL pit_j (log pit_j - log pi0_j - D)

@@ -1,4 +1,4 @@
-//! What one `observe` reports (`method.md` §6), and the running counters.
+//! What one `observe` reports (`docs/METHOD.md` §6), and the running counters.
 //!
 //! Owns: [`UpdateReport`], [`UpdateOutcome`], [`Counters`]. Plain data; the
 //! adapter fills them in.
@@ -28,7 +28,7 @@ impl UpdateOutcome {
     }
 }
 
-/// The per-update report of `method.md` §6.
+/// The per-update report of `docs/METHOD.md` §6.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct UpdateReport {
     /// Movement or STOP credit.

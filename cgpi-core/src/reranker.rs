@@ -1,4 +1,4 @@
-//! The residual reranker `r_phi(f) = w2 . tanh(W1 f + b1) + b2` (`method.md` §1).
+//! The residual reranker `r_phi(f) = w2 . tanh(W1 f + b1) + b2` (`docs/METHOD.md` §1).
 //!
 //! Owns: the parameter tensors [`Params`], the seeded initial draw `phi0`,
 //! the forward pass and the backward pass for one candidate.
@@ -45,7 +45,7 @@ impl<const F: usize, const H: usize> Params<F, H> {
         }
     }
 
-    /// `phi0` of `method.md` §1: `W1` uniform in `[-1/sqrt(F), 1/sqrt(F)]`
+    /// `phi0` of `docs/METHOD.md` §1: `W1` uniform in `[-1/sqrt(F), 1/sqrt(F)]`
     /// from SplitMix64(`seed`), drawn row by row (`W1[0][0], W1[0][1], ...`);
     /// `b1 = 0`, `w2 = 0`, `b2 = 0`, so `r = 0` for every input.
     pub fn initial(seed: u64) -> Self {

@@ -1,4 +1,4 @@
-//! The retain-or-rollback decision (`method.md` §4, paper Eq. 8).
+//! The retain-or-rollback decision (`docs/METHOD.md` §4, paper Eq. 8).
 //!
 //! Owns: the ordered rules and their reasons. Must not touch: any state; the
 //! adapter applies the verdict (assigns the candidate or drops it).
@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
 
-/// Why a proposed candidate was rolled back (`method.md` §4, §6).
+/// Why a proposed candidate was rolled back (`docs/METHOD.md` §4, §6).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 #[serde(rename_all = "snake_case")]
 pub enum RollbackReason {

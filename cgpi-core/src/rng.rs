@@ -1,7 +1,7 @@
 //! The platform-independent PRNG that draws the initial reranker `phi0`.
 //!
 //! Owns: SplitMix64 and its mapping to `f32`. Integer-only, so the same seed
-//! gives the same bits on every target (`method.md` §1).
+//! gives the same bits on every target (`docs/METHOD.md` §1).
 //! Must not touch: anything else; it is used once per `phi0` draw.
 
 /// SplitMix64 (Steele, Lea and Flood, 2014).

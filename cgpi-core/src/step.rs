@@ -1,7 +1,7 @@
 //! What the perception side hands the adapter: one decision step and its outcome.
 //!
 //! Owns: [`Candidate`], [`Outcome`], their validation and the per-operation
-//! error enums [`DecideError`] and [`ObserveError`] (`method.md` §1, §2).
+//! error enums [`DecideError`] and [`ObserveError`] (`docs/METHOD.md` §1, §2).
 //! Must not touch: adapter state. Validation is a pure function of the input,
 //! so a rejected input cannot change anything.
 
@@ -10,13 +10,13 @@ use nalgebra::SVector;
 use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
-/// Number of evidence views: Goal, Progress, Grounding, Risk (`method.md` §1).
+/// Number of evidence views: Goal, Progress, Grounding, Risk (`docs/METHOD.md` §1).
 pub const K: usize = 4;
 
 /// One value per evidence view, in the order Goal, Progress, Grounding, Risk.
 pub type Evidence = [f32; K];
 
-/// A candidate is a move to a neighbouring viewpoint or STOP (`method.md` §1).
+/// A candidate is a move to a neighbouring viewpoint or STOP (`docs/METHOD.md` §1).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 #[serde(rename_all = "snake_case")]
 pub enum CandidateKind {
@@ -24,7 +24,7 @@ pub enum CandidateKind {
     Stop,
 }
 
-/// One candidate action of a decision step (`method.md` §1 table).
+/// One candidate action of a decision step (`docs/METHOD.md` §1.1).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct Candidate<const F: usize> {
     pub kind: CandidateKind,
@@ -58,7 +58,7 @@ impl<const F: usize> Candidate<F> {
     }
 }
 
-/// What happened after the decision (`method.md` §2).
+/// What happened after the decision (`docs/METHOD.md` §2).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct Outcome {
     /// Index of the executed candidate in the step passed to `decide`.
@@ -181,7 +181,7 @@ fn all_finite(xs: &[f32]) -> bool {
     xs.iter().fold(true, |ok, x| ok & x.is_finite())
 }
 
-/// Checks a step against `method.md` §1: `1 <= n <= N`, at most one STOP,
+/// Checks a step against `docs/METHOD.md` §1: `1 <= n <= N`, at most one STOP,
 /// every number finite.
 pub(crate) fn validate_step<const N: usize, const F: usize>(
     candidates: &[Candidate<F>],
@@ -226,7 +226,7 @@ pub(crate) fn validate_step<const N: usize, const F: usize>(
     Ok(())
 }
 
-/// Checks an outcome against the pending step (`method.md` §2): returns the
+/// Checks an outcome against the pending step (`docs/METHOD.md` §2): returns the
 /// executed candidate's kind and the grounded evidence of a move.
 pub(crate) fn validate_outcome<const F: usize>(
     candidates: &[Candidate<F>],

@@ -1,4 +1,4 @@
-//! Property tests of the adapter's contracts (`method.md` §1–§5) on seeded
+//! Property tests of the adapter's contracts (`docs/METHOD.md` §1–§5) on seeded
 //! random streams: frozen-policy reproduction, state invariance under bad
 //! input and rollback, the memory's ring discipline and the no-self-
 //! verification rule, and the two protocols.

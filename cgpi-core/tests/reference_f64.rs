@@ -1,5 +1,5 @@
 //! An independent `f64` reference of one whole CGPI step, written from
-//! `shared/spec/method.md` §1–§5 alone, against which the `f32` crate is checked.
+//! `docs/METHOD.md` §1–§5 alone, against which the `f32` crate is checked.
 //!
 //! Nothing numeric is shared with the crate: the reference below is plain loops
 //! over `f64` arrays (reranker, log-softmax, drift, normalisation, the four

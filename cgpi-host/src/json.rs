@@ -188,7 +188,7 @@ impl From<&JsonScores> for LogScores {
     }
 }
 
-/// The update report of `method.md` §6.
+/// The update report of `docs/METHOD.md` §6.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JsonReport {

@@ -45,7 +45,7 @@ enum Command {
     Sweep(SweepArgs),
     /// Calibration report of the simulated world (issue 11): targets, achieved values, parameters.
     Calibrate {
-        /// The shared Matterport3D directory (connectivity/, R2R_train.json, R2R_val_seen.json).
+        /// The optional Matterport3D data directory (connectivity/, R2R_train.json, R2R_val_seen.json; not in the repository).
         #[arg(long)]
         mp3d: Option<PathBuf>,
         #[arg(long, value_delimiter = ',', default_value = "101,102,103")]

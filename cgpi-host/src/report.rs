@@ -1,6 +1,6 @@
 //! `cgpi report LOG --out DIR`: an HTML page with SVG figures of a step log,
 //! so a robot's operator sees at a glance whether adaptation is healthy
-//! (`method.md` §6 and the diagnostics of §7 a log supports).
+//! (`docs/METHOD.md` §6 and the diagnostics of §7 a log supports).
 //!
 //! Owns: the choice of figures and the page. Must not touch: the log (it
 //! only reads it) or the drawing (`cgpi_sim::plot`).
@@ -66,7 +66,7 @@ fn figures(
     let cfg = &log.header.config;
     let mut out = Vec::new();
 
-    let credit = LineChart::new("Credit per step (method.md §2)", "step", "credit")
+    let credit = LineChart::new("Credit per step (docs/METHOD.md §2)", "step", "credit")
         .with_series(
             "credit A",
             steps
@@ -91,7 +91,7 @@ fn figures(
     });
 
     let n = steps.len() as f64;
-    let drift = LineChart::new("Policy drift (method.md §3–§4)", "step", "KL drift D")
+    let drift = LineChart::new("Policy drift (docs/METHOD.md §3–§4)", "step", "KL drift D")
         .with_series(
             "D(phi_t; s_t)",
             steps
@@ -148,7 +148,7 @@ fn figures(
         }
     }
     let mut outcomes = LineChart::new(
-        "Outcomes by reason (method.md §4)",
+        "Outcomes by reason (docs/METHOD.md §4)",
         "step",
         "cumulative count",
     );
@@ -166,7 +166,7 @@ fn figures(
     });
 
     let m = f64::from(log.header.dims[4]);
-    let mut memory = LineChart::new("Verification memory fill (method.md §4)", "step", "entries")
+    let mut memory = LineChart::new("Verification memory fill (docs/METHOD.md §4)", "step", "entries")
         .with_series(
             "memory entries",
             steps
@@ -203,7 +203,7 @@ fn figures(
             })
             .collect();
         let scatter = ScatterPlot::new(
-            "Credit against true progress (oracle, method.md §7)",
+            "Credit against true progress (oracle, docs/METHOD.md §7)",
             "movement credit A",
             "one-step geodesic progress (m)",
         )

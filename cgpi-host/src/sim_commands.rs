@@ -25,7 +25,7 @@ use cgpi_sim::run::{
 use crate::engine::{same_bits, EngineError, Recorder};
 use cgpi_core::profile::firmware;
 
-/// Counterfactual horizon `H` (`method.md` §7).
+/// Counterfactual horizon `H` (`docs/METHOD.md` §7).
 pub const HORIZON: u32 = 3;
 
 fn bar(len: u64, what: &str) -> ProgressBar {

@@ -238,7 +238,7 @@ impl Adapter {
         self.dims
     }
 
-    /// Phase 1 (method.md §1): scores a step with the adapted policy and
+    /// Phase 1 (docs/METHOD.md §1): scores a step with the adapted policy and
     /// keeps it pending until ``observe``.
     ///
     /// ``z0``: the backbone's logits, shape ``(n,)``; ``features``: the
@@ -259,7 +259,7 @@ impl Adapter {
         decide_impl(self, py, z0, features, evidence, stop)
     }
 
-    /// Phase 2 (method.md §2–§4): the executed candidate's index and, after a
+    /// Phase 2 (docs/METHOD.md §2–§4): the executed candidate's index and, after a
     /// move, the grounded evidence of the next observation (shape ``(4,)``;
     /// ``None`` after STOP). Returns the ``UpdateReport``.
     #[pyo3(signature = (action, grounded = None))]
@@ -272,7 +272,7 @@ impl Adapter {
         observe_impl(self, py, action, grounded)
     }
 
-    /// Starts an episode (method.md §5): drops a pending decision; under
+    /// Starts an episode (docs/METHOD.md §5): drops a pending decision; under
     /// ``protocol = "episode_reset"`` also returns to ``phi0``.
     fn begin_episode(&self, py: Python<'_>) -> PyResult<()> {
         self.with(py, |i| i.begin_episode())

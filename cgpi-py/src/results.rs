@@ -97,7 +97,7 @@ impl Scores {
     }
 }
 
-/// What one `observe` did (method.md §6): the credit of the executed action,
+/// What one `observe` did (docs/METHOD.md §6): the credit of the executed action,
 /// whether an update was proposed, verified and retained or rolled back, and why.
 #[pyclass(frozen, get_all, module = "cgpi")]
 #[derive(Clone)]

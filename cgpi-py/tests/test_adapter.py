@@ -16,7 +16,7 @@ from conftest import PROFILES, make_stream, run_stream, stream_arrays
 
 @pytest.mark.parametrize("profile", ["firmware", "reference"])
 def test_first_step_is_the_backbone_policy(profile):
-    # phi0 has W2 = 0 and b2 = 0 (method.md §1): the first decision's logits
+    # phi0 has W2 = 0 and b2 = 0 (docs/METHOD.md §1): the first decision's logits
     # are z0 exactly, its probabilities softmax(z0) and the drift 0.
     n, f = PROFILES[profile]
     a = cgpi.Adapter(profile)
@@ -38,7 +38,7 @@ def test_first_step_is_the_backbone_policy(profile):
 
 
 def test_stop_credit_by_hand():
-    # STOP credit (method.md §2): kappa * mean_k nrm(c)_k with mu = 0,
+    # STOP credit (docs/METHOD.md §2): kappa * mean_k nrm(c)_k with mu = 0,
     # sigma = 1, eps = 1e-6 (the defaults); kappa = 0.5.
     a = cgpi.Adapter()
     c = np.array([0.4, 0.8, -0.2, 0.6], np.float32)

@@ -25,7 +25,7 @@
 //! target-tolerance units, summed over every tuning source.
 //!
 //! The two evidence stages are coupled: the evidence is normalised by the
-//! seen worlds' statistics of *all* of it (`run::seen_statistics`, method.md
+//! seen worlds' statistics of *all* of it (`run::seen_statistics`, docs/METHOD.md
 //! §2), so the hypothesis parameters move the normalised grounded evidence
 //! too, and the grounded noise (with the nuisance tied to it) moves the
 //! hypothesis. A single pass fitted `grounded_noise` under the start's

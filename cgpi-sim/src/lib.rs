@@ -9,10 +9,10 @@
 //!   two named premise sets (calibrated, original).
 //! * [`calibrate`]: the calibration of the world to the published baselines.
 //! * [`run`]: closed-loop runs of the methods compared, with the
-//!   counterfactual rollouts of `method.md` §7; [`tent`] is the Tent-style
+//!   counterfactual rollouts of `docs/METHOD.md` §7; [`tent`] is the Tent-style
 //!   baseline.
 //! * [`eval`]: suites, the method table and its scores.
-//! * [`metrics`]: the evaluation metrics of `method.md` §7 (SR, SPL, CIs);
+//! * [`metrics`]: the evaluation metrics of `docs/METHOD.md` §7 (SR, SPL, CIs);
 //!   [`summary`]: the adaptation summary (RR, PD, CPC, WUR) of update reports.
 //! * [`plot`]: SVG figures.
 

@@ -1,4 +1,4 @@
-//! Evaluation metrics of `method.md` §7: the Room-to-Room navigation
+//! Evaluation metrics of `docs/METHOD.md` §7: the Room-to-Room navigation
 //! metrics (NE, SR, OSR, TL, SPL), the counterfactual diagnostics (AIR, AIG,
 //! RP) and 95% confidence intervals over seeds.
 //!
@@ -214,7 +214,7 @@ pub struct CandidateGamma {
     pub retained: bool,
 }
 
-/// The counterfactual diagnostics (paper §4, `method.md` §7).
+/// The counterfactual diagnostics (paper §4, `docs/METHOD.md` §7).
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct Counterfactual {
     /// Retained candidates with a finite `Gamma` (the base of AIR and AIG).

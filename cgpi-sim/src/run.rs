@@ -2,7 +2,7 @@
 //!
 //! Owns: the episode loop, the methods compared (frozen backbone, a Tent-style
 //! baseline, CGPI under any configuration), the counterfactual rollouts of
-//! `method.md` §7, and what a run records. Must not touch: the metrics'
+//! `docs/METHOD.md` §7, and what a run records. Must not touch: the metrics'
 //! definitions (`metrics`) or the worlds (`world`, `agent`).
 //!
 //! Every run is seeded: the noise of step `t` of episode `i` comes from a
@@ -49,7 +49,7 @@ pub struct MethodSpec {
 pub struct RunOptions {
     pub seed: u64,
     pub perception: PerceptionParams,
-    /// Counterfactual horizon `H` (`method.md` §7), 0 to skip the rollouts.
+    /// Counterfactual horizon `H` (`docs/METHOD.md` §7), 0 to skip the rollouts.
     pub horizon: u32,
 }
 

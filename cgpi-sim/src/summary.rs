@@ -1,4 +1,4 @@
-//! The adaptation summary of a run (`method.md` §6 and the diagnostics of §7
+//! The adaptation summary of a run (`docs/METHOD.md` §6 and the diagnostics of §7
 //! that a step log can support): proposals, retention rate by reason, policy
 //! drift PD, and, when the log carries oracle fields, CPC and WUR.
 //!

@@ -8,7 +8,7 @@
 
 use cgpi_core::{Candidate, Config, OptimizerState, Params, RetainedState, StepPolicy};
 
-/// Tent on the reranker `r_phi` of `method.md` §1.
+/// Tent on the reranker `r_phi` of `docs/METHOD.md` §1.
 #[derive(Clone, Debug)]
 pub struct Tent<const N: usize, const F: usize, const H: usize> {
     pub params: Params<F, H>,

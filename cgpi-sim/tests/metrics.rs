@@ -1,4 +1,4 @@
-//! The navigation metrics and diagnostics of `method.md` §7 against
+//! The navigation metrics and diagnostics of `docs/METHOD.md` §7 against
 //! trajectories computed by hand.
 
 use cgpi_sim::metrics::{

@@ -472,8 +472,10 @@ fn generated_episodes_follow_r2r_statistics() {
     assert!(generate_episodes(&tiny(), 1, 10).is_empty());
 }
 
-/// Real Matterport3D statistics; runs only with `CGPI_MP3D_DIR` set, e.g.
-/// `CGPI_MP3D_DIR=../shared/data/mp3d cargo test -p cgpi-host --test world -- --nocapture real_mp3d`.
+/// Real Matterport3D statistics; runs only with `CGPI_MP3D_DIR` set to the
+/// optional data set (not in the repository; README, "Closed-loop
+/// evaluation"), e.g. from the repository root
+/// `CGPI_MP3D_DIR=$PWD/../shared/data/mp3d cargo test -p cgpi-sim --test world -- --nocapture real_mp3d`.
 #[test]
 fn real_mp3d_statistics() {
     let Some(dir) = std::env::var_os("CGPI_MP3D_DIR").map(PathBuf::from) else {

@@ -37,7 +37,7 @@ class Scores:
         """``logits, probs, drift = scores``."""
 
 class UpdateReport:
-    """What one ``observe`` did (method.md §6)."""
+    """What one ``observe`` did (docs/METHOD.md §6)."""
 
     credit_kind: Literal["movement", "stop"]
     credit: float
