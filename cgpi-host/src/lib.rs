@@ -7,7 +7,8 @@
 //! * [`engine`]: where steps run (the core in process, or a device), and the
 //!   [`engine::Recorder`] that writes step logs; [`steplog`] is the format,
 //!   [`json`] its exact JSON form, [`replay`] the bit-for-bit replay,
-//!   [`config_file`] the TOML configuration.
+//!   [`config_file`] the TOML configuration, [`evidence_stats`] the
+//!   source-domain evidence statistics of a log as a configuration snippet.
 //! * [`report`]: `cgpi report`, an HTML page of SVG figures of a step log.
 //! * [`bridge`]: JSON lines for the perception computer (`BRIDGE.md`).
 //! * [`sim_commands`]: `cgpi demo`, `eval`, `sweep` and `tune`, on the
@@ -18,6 +19,7 @@
 pub mod bridge;
 pub mod config_file;
 pub mod engine;
+pub mod evidence_stats;
 pub mod json;
 pub mod link;
 pub mod qemu;

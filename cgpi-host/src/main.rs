@@ -106,6 +106,18 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Per-view mu and sigma of the evidence in a source-domain step log (or
+    /// its JSON lines), printed as the `[evidence]` section of a configuration
+    /// file (docs/METHOD.md §11.5).
+    EvidenceStats {
+        /// Step log or JSON lines (`cgpi export`).
+        log: PathBuf,
+        /// Which evidence counts: `grounded` (the grounded evidence of
+        /// executed moves; STOP steps count nothing) or `all` (also every
+        /// offered candidate's pre-action evidence, STOP's included).
+        #[arg(long, default_value = "grounded")]
+        samples: cgpi_host::evidence_stats::Samples,
+    },
     /// JSON lines on stdin/stdout for the perception computer, forwarded to the device.
     Bridge(BridgeArgs),
     /// Prints a device's Info and Stats.
@@ -587,6 +599,18 @@ fn import(input: PathBuf, output: PathBuf) -> Result<()> {
     with_profile!(header.dims, import_with(&header, &steps, &output))
 }
 
+fn evidence_stats(path: PathBuf, samples: cgpi_host::evidence_stats::Samples) -> Result<()> {
+    use cgpi_host::evidence_stats as es;
+    let (steps, warning) = es::read_steps(&path).map_err(|e| Failure(2, e))?;
+    if let Some(w) = warning {
+        eprintln!("cgpi: warning: {w}");
+    }
+    let summary = es::evidence_stats(&steps, samples)
+        .map_err(|e| Failure(2, format!("{}: {e}", path.display())))?;
+    print!("{}", summary.toml_snippet(&path.display().to_string()));
+    Ok(())
+}
+
 fn report(path: PathBuf, out: PathBuf) -> Result<()> {
     let log = read_log(&path)?;
     let files = cgpi_host::report::write_report(&log, &path.display().to_string(), &out)
@@ -794,6 +818,7 @@ fn main() -> ExitCode {
         Command::Import { input, output } => import(input, output),
         Command::Inspect { log, json } => inspect(log, json),
         Command::Report { log, out } => report(log, out),
+        Command::EvidenceStats { log, samples } => evidence_stats(log, samples),
         Command::Bridge(a) => bridge(a),
         Command::Info { device, baud, json } => info(device, baud, json),
     };

@@ -166,15 +166,19 @@ fn figures(
     });
 
     let m = f64::from(log.header.dims[4]);
-    let mut memory = LineChart::new("Verification memory fill (docs/METHOD.md §4)", "step", "entries")
-        .with_series(
-            "memory entries",
-            steps
-                .iter()
-                .map(|(i, r, _)| (x(*i), f64::from(r.memory_len)))
-                .collect(),
-        )
-        .with_series("capacity M", vec![(0.0, m), (n.max(1.0), m)]);
+    let mut memory = LineChart::new(
+        "Verification memory fill (docs/METHOD.md §4)",
+        "step",
+        "entries",
+    )
+    .with_series(
+        "memory entries",
+        steps
+            .iter()
+            .map(|(i, r, _)| (x(*i), f64::from(r.memory_len)))
+            .collect(),
+    )
+    .with_series("capacity M", vec![(0.0, m), (n.max(1.0), m)]);
     memory.y_range = Some((0.0, m.max(1.0) * 1.05));
     out.push(Figure {
         file: "memory.svg",

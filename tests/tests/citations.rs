@@ -132,7 +132,9 @@ fn method_sections(method: &str) -> (BTreeSet<String>, Vec<String>) {
         }
         let anchor = format!("<a id=\"s{}\"></a>", number.replace('.', "-"));
         if !method.contains(&anchor) {
-            problems.push(format!("docs/METHOD.md: section {number} has no anchor {anchor}"));
+            problems.push(format!(
+                "docs/METHOD.md: section {number} has no anchor {anchor}"
+            ));
         }
         sections.insert(number);
     }
@@ -187,7 +189,10 @@ fn every_method_citation_names_an_existing_section() {
     let method = fs::read_to_string(root().join("docs/METHOD.md")).expect("docs/METHOD.md exists");
     let (sections, mut bad) = method_sections(&method);
     for n in 1..=12 {
-        assert!(sections.contains(&n.to_string()), "docs/METHOD.md lost §{n}");
+        assert!(
+            sections.contains(&n.to_string()),
+            "docs/METHOD.md lost §{n}"
+        );
     }
     let mut cited = 0;
     for (path, text) in text_files() {
@@ -202,11 +207,16 @@ fn every_method_citation_names_an_existing_section() {
         for (line, number) in refs {
             cited += 1;
             if !sections.contains(&number) {
-                bad.push(format!("{path}:{line}: docs/METHOD.md §{number} does not exist"));
+                bad.push(format!(
+                    "{path}:{line}: docs/METHOD.md §{number} does not exist"
+                ));
             }
         }
     }
-    assert!(cited > 50, "only {cited} citations found: is the scan broken?");
+    assert!(
+        cited > 50,
+        "only {cited} citations found: is the scan broken?"
+    );
     assert!(bad.is_empty(), "{}", bad.join("\n"));
 }
 
