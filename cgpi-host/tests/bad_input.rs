@@ -120,6 +120,7 @@ fn every_command_refuses_malformed_input_with_a_message_and_exit_2() {
             vec!["export", log.as_str()],
             vec!["inspect", log.as_str()],
             vec!["inspect", log.as_str(), "--json"],
+            vec!["evidence-stats", log.as_str()],
             vec!["bridge", "--virtual", "--resume", log.as_str()],
         ] {
             assert_refused(&args, "");

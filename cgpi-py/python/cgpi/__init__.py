@@ -8,6 +8,8 @@ vision-language navigation backbone, adapted at test time without reward.
 * :class:`Device`: the same methods on a CGPI device over a serial port.
 * :class:`StepLogWriter` / :func:`read_step_log`: step logs that
   ``cgpi replay --check`` reproduces bit for bit, read back as arrays.
+* :func:`evidence_stats`: the evidence statistics ``mu``, ``sigma`` of a
+  source-domain step log (docs/METHOD.md §11.5).
 
 Errors are :mod:`cgpi.errors` exceptions naming the offending field.
 """
@@ -27,6 +29,7 @@ from ._cgpi import (
     __version__,
     read_step_log,
 )
+from .evidence import EvidenceStats, evidence_stats
 from .errors import (
     CgpiError,
     ConfigError,
@@ -46,6 +49,8 @@ __all__ = [
     "StepLogWriter",
     "StepLog",
     "read_step_log",
+    "evidence_stats",
+    "EvidenceStats",
     "errors",
     "CgpiError",
     "InputError",
