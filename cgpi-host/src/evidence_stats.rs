@@ -150,7 +150,14 @@ pub fn evidence_stats(steps: &[StepRecord], pool: Samples) -> Result<EvidenceSum
     for k in 0..K {
         mu[k] = mean[k] as f32;
         sigma[k] = (var[k] / n).sqrt() as f32;
-        if !(sigma[k] > 0.0) {
+        if !sigma[k].is_finite() {
+            return Err(format!(
+                "view {k} ({}): sigma overflows f32 ({})",
+                VIEWS[k],
+                (var[k] / n).sqrt()
+            ));
+        }
+        if sigma[k] <= 0.0 {
             return Err(format!(
                 "view {k} ({}) is constant over {} samples: sigma must be > 0 \
                  (docs/METHOD.md §11.4)",
