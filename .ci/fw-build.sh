@@ -1,11 +1,22 @@
 #!/usr/bin/env bash
-# Builds for thumbv7em-none-eabihf, with whichever toolchain this machine has:
+# Builds for thumbv7em-none-eabihf (or $FW_TARGET, e.g. thumbv7m-none-eabi),
+# with whichever toolchain this machine has:
 #
 #   .ci/fw-build.sh core              no_std build of cgpi-core (the library alone)
 #   .ci/fw-build.sh fw [cargo args]   the firmware crate (cgpi-fw), e.g. --release
 #   .ci/fw-build.sh fw-rustc [args]   `cargo rustc` on the firmware; $FW_RUSTC_FLAGS
 #                                     reach the final crate only (.ci/panic-never.sh)
 #   .ci/fw-build.sh fw-clippy [args]  `cargo clippy` on the firmware
+#   .ci/fw-build.sh images            every serving image, release, side by side in
+#                                     the thumbv7em-none-eabihf release directory:
+#       cgpi-fw                    QEMU mps2-an386 (Cortex-M4F), the default board
+#       cgpi-fw-bench              its on-device benchmark
+#       cgpi-fw-nucleo             Nucleo-F446RE (runs on QEMU netduinoplus2)
+#       cgpi-fw-nucleo-reference   the same serving the reference profile
+#       cgpi-fw-mps2-an500         QEMU mps2-an500 (Cortex-M7), and its
+#       cgpi-fw-bench-mps2-an500   benchmark
+#       cgpi-fw-mps2-an385         QEMU mps2-an385 (Cortex-M3, thumbv7m-none-eabi, soft
+#       cgpi-fw-bench-mps2-an385   float), and its benchmark
 #
 # Path A: the rustup target is installed (`rustup target add thumbv7em-none-eabihf`)
 #         -> plain stable cargo.
@@ -16,18 +27,44 @@
 # Prints the target directory on stdout (the last line).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-target=thumbv7em-none-eabihf
+target=${FW_TARGET:-thumbv7em-none-eabihf}
 what=${1:-}
 shift || true
+
+if [ "$what" = images ]; then
+  self="$root/.ci/fw-build.sh"
+  one() { # NAME TARGET [cargo args]: builds cgpi-fw, copies it to NAME
+    local name=$1 tgt=$2; shift 2
+    local d
+    d=$(FW_TARGET=$tgt bash "$self" fw --release --bin cgpi-fw "$@" | tail -n 1)
+    cp "$d/release/cgpi-fw" "$out/$name"
+  }
+  mps2() { # BOARD TARGET: the serving image and the benchmark of an MPS2 board
+    local d
+    d=$(FW_TARGET=$2 bash "$self" fw --release --no-default-features --features "board-$1" | tail -n 1)
+    cp "$d/release/cgpi-fw" "$out/cgpi-fw-$1"
+    cp "$d/release/cgpi-fw-bench" "$out/cgpi-fw-bench-$1"
+  }
+  out=$(FW_TARGET=thumbv7em-none-eabihf bash "$self" fw --release --no-default-features \
+          --features board-nucleo-f446re --bin cgpi-fw | tail -n 1)/release
+  cp "$out/cgpi-fw" "$out/cgpi-fw-nucleo"
+  one cgpi-fw-nucleo-reference thumbv7em-none-eabihf --no-default-features --features "board-nucleo-f446re profile-reference"
+  mps2 mps2-an500 thumbv7em-none-eabihf
+  mps2 mps2-an385 thumbv7m-none-eabi
+  # Last: the default board's images keep their own names.
+  FW_TARGET=thumbv7em-none-eabihf bash "$self" fw --release >/dev/null
+  echo "${out%/release}"
+  exit 0
+fi
 
 tail=()
 [ -n "${FW_RUSTC_FLAGS:-}" ] && [ "$what" = fw-rustc ] && read -r -a tail <<<"-- $FW_RUSTC_FLAGS"
 
 case "$what" in
   core) dir="$root"; args=(build -p cgpi-core --target "$target" "$@") ;;
-  fw)   dir="$root/cgpi-fw"; args=(build "$@") ;;
-  fw-rustc)  dir="$root/cgpi-fw"; args=(rustc "$@") ;;
-  fw-clippy) dir="$root/cgpi-fw"; args=(clippy "$@") ;;
+  fw)   dir="$root/cgpi-fw"; args=(build --target "$target" "$@") ;;
+  fw-rustc)  dir="$root/cgpi-fw"; args=(rustc --target "$target" "$@") ;;
+  fw-clippy) dir="$root/cgpi-fw"; args=(clippy --target "$target" "$@") ;;
   *) echo "usage: $0 core|fw|fw-rustc|fw-clippy [cargo args]" >&2; exit 2 ;;
 esac
 
@@ -42,7 +79,8 @@ else
     echo "fw-build: or: rustup target add $target" >&2
     exit 1
   fi
-  if [ -z "${CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER:-}" ]; then
+  linker_var="CARGO_TARGET_$(echo "$target" | tr 'a-z.-' 'A-Z__')_LINKER"
+  if [ -z "${!linker_var:-}" ]; then
     # The linker, in order of preference: the rust-lld of the rustup toolchain
     # (always there with rustup), Debian's rust-lld (a symlink that works only
     # with the lld-NN package it points to), Debian's ld.lld.
@@ -51,17 +89,17 @@ else
       lld="$(rustc --print sysroot)/lib/rustlib/$(rustc -vV | sed -n "s/^host: //p")/bin/rust-lld"
     fi
     if [ -n "$lld" ] && "$lld" -flavor gnu --version >/dev/null 2>&1; then
-      export CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER="$lld"
+      export "$linker_var=$lld"
     elif /usr/bin/rust-lld -flavor gnu --version >/dev/null 2>&1; then
-      export CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER=/usr/bin/rust-lld
+      export "$linker_var=/usr/bin/rust-lld"
     elif command -v ld.lld >/dev/null 2>&1; then
-      export CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER="$(command -v ld.lld)"
+      export "$linker_var=$(command -v ld.lld)"
     else
       echo "fw-build: no usable lld linker: apt-get install lld" >&2
       exit 1
     fi
   fi
-  echo "fw-build: Debian rustc $(/usr/bin/rustc --version | cut -d' ' -f2) with -Z build-std=core, linker ${CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER:-rust-lld}" >&2
+  echo "fw-build: Debian rustc $(/usr/bin/rustc --version | cut -d' ' -f2) with -Z build-std=core, linker ${!linker_var:-rust-lld}" >&2
   # A separate target directory: the two toolchains would invalidate each other's artifacts.
   tdir="$dir/target/build-std"
   (cd "$dir" && RUSTC=/usr/bin/rustc RUSTDOC=/usr/bin/rustdoc RUSTC_BOOTSTRAP=1 \

@@ -23,34 +23,26 @@ RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet
 step "no_std build of cgpi-core for thumbv7em-none-eabihf"
 bash .ci/fw-build.sh core --release >/dev/null
 
-step "firmware for the Nucleo-F446RE board (compile and link)"
-nucdir=$(bash .ci/fw-build.sh fw --release --no-default-features --features board-nucleo-f446re --bin cgpi-fw | tail -n 1)
-# Kept aside: the QEMU-board build below writes the same path. The reset
-# test runs this image on QEMU's netduinoplus2 (tests/src/board.rs).
-cp "$nucdir/release/cgpi-fw" "$nucdir/release/cgpi-fw-nucleo"
-
-step "firmware for the Nucleo-F446RE serving the reference profile, 16/16/16/64 (compile and link)"
-refdir=$(bash .ci/fw-build.sh fw --release --no-default-features --features "board-nucleo-f446re profile-reference" --bin cgpi-fw | tail -n 1)
-# Kept aside too: tests/tests/firmware_bench.rs measures its RAM on netduinoplus2.
-cp "$refdir/release/cgpi-fw" "$refdir/release/cgpi-fw-nucleo-reference"
-
-step "panic-never: no panic path survives optimisation in the firmware (both boards, and the reference profile)"
+step "panic-never: no panic path survives optimisation in the firmware (every board, and the reference profile)"
 bash .ci/panic-never.sh board-qemu
 bash .ci/panic-never.sh board-nucleo-f446re
 bash .ci/panic-never.sh "board-nucleo-f446re profile-reference"
+bash .ci/panic-never.sh board-mps2-an500
+FW_TARGET=thumbv7m-none-eabi bash .ci/panic-never.sh board-mps2-an385
 
-step "cargo clippy -D warnings on the firmware (both boards)"
+step "cargo clippy -D warnings on the firmware (every board)"
 # Lints are checked for the host target (the firmware's code is the same;
 # clippy is not shipped with the build-std toolchain of .ci/fw-build.sh).
-for board in board-qemu board-nucleo-f446re "board-nucleo-f446re profile-reference"; do
+for board in board-qemu board-nucleo-f446re "board-nucleo-f446re profile-reference" board-mps2-an500 board-mps2-an385; do
   (cd cgpi-fw && cargo clippy --target x86_64-unknown-linux-gnu --target-dir target/clippy-host \
       --no-default-features --features "$board" --bins --lib -- -D warnings)
 done
 
-step "firmware for the QEMU board"
-fwdir=$(bash .ci/fw-build.sh fw --release | tail -n 1)
+step "every firmware image: QEMU mps2-an386 (M4F), the Nucleo-F446RE (both profiles), mps2-an500 (M7), mps2-an385 (M3, soft float)"
+# After panic-never, which builds into the same paths.
+fwdir=$(bash .ci/fw-build.sh images | tail -n 1)
 export CGPI_FW_DIR="$fwdir/release"
-size "$CGPI_FW_DIR/cgpi-fw"
+(cd "$CGPI_FW_DIR" && size cgpi-fw cgpi-fw-nucleo cgpi-fw-nucleo-reference cgpi-fw-mps2-an500 cgpi-fw-mps2-an385)
 
 step "cargo test --workspace"
 cargo test --workspace
@@ -81,8 +73,10 @@ python3 -m venv "$venv"
 "$venv/bin/python" -m pip install --quiet --upgrade pip
 "$venv/bin/python" -m pip install --quiet ./cgpi-py pytest
 cargo build --quiet -p cgpi-host --bin cgpi
+cargo build --quiet -p cgpi-tests --bin cgpi-relay
 set +e
-(cd cgpi-py && CGPI_BIN="$PWD/../target/debug/cgpi" "../$venv/bin/python" -m pytest tests -q -p no:cacheprovider)
+(cd cgpi-py && CGPI_BIN="$PWD/../target/debug/cgpi" CGPI_RELAY_BIN="$PWD/../target/debug/cgpi-relay" \
+  "../$venv/bin/python" -m pytest tests -q -p no:cacheprovider)
 rc=$?
 set -e
 # pytest: 0 all passed, 1 failures, 2 interrupted, 3 internal error, 4 usage, 5 no tests collected.

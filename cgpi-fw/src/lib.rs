@@ -1,4 +1,4 @@
-//! # cgpi-fw: the CGPI adapter as Cortex-M4F firmware
+//! # cgpi-fw: the CGPI adapter as Cortex-M firmware (M4F, M7, M3)
 //!
 //! The firmware is the `cgpi-core` device service ([`cgpi_core::wire`]) on a
 //! UART: bytes in, response frames out, nothing else. This library holds

@@ -38,6 +38,14 @@ mod budget {
     /// same way. Target (met) 120 KiB, so that it fits a 128 KiB part.
     /// Measured: 80 588 + 22 040 = 102 628.
     pub const REFERENCE_NUCLEO_RAM: u64 = 122_880;
+    /// The Cortex-M3 image (soft float, mps2-an385): the measured counts
+    /// plus about 10 % (no target was set). Measured: firmware full step
+    /// 4 476 123, mean step 1 083 014, reference full step 37 361 732.
+    pub const SOFT_FLOAT_FIRMWARE_FULL_STEP: u64 = 4_930_000;
+    /// See [`SOFT_FLOAT_FIRMWARE_FULL_STEP`].
+    pub const SOFT_FLOAT_FIRMWARE_MEAN_STEP: u64 = 1_200_000;
+    /// See [`SOFT_FLOAT_FIRMWARE_FULL_STEP`].
+    pub const SOFT_FLOAT_REFERENCE_FULL_STEP: u64 = 41_100_000;
 }
 
 /// Same constants as `cgpi-fw/src/bin/bench.rs`.
@@ -140,39 +148,99 @@ fn check_budgets(log: &str) {
     );
 }
 
-#[test]
-fn device_and_host_end_in_the_same_state() {
-    let elf = cgpi_tests::firmware("cgpi-fw-bench");
-    let (code, log) = cgpi_tests::run_to_exit(&elf, Duration::from_secs(240));
-    assert_eq!(code, 0, "bench exited with {code}:\n{log}");
-    assert!(log.contains("bench done"), "{log}");
-    check_budgets(&log);
+/// Runs a board's benchmark image: both profiles' streams must end in the
+/// host's digests (and the serving path in the firmware profile's); returns
+/// the log.
+fn bench_on(board: &Board) -> String {
+    let name = board.name;
+    let (code, log) = cgpi_host::qemu::try_run_board_to_exit(board, Duration::from_secs(900))
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    assert_eq!(code, 0, "{name}: bench exited with {code}:\n{log}");
+    assert!(log.contains("bench done"), "{name}: {log}");
 
     let (fw_digest, fw_rollbacks) = host_run::<8, 8, 8, 32>();
     assert_eq!(
         device_digest(&log, "firmware"),
         fw_digest,
-        "firmware profile diverged:\n{log}"
+        "{name}: firmware profile diverged:\n{log}"
     );
     let (ref_digest, ref_rollbacks) = host_run::<16, 16, 16, 64>();
     assert_eq!(
         device_digest(&log, "reference"),
         ref_digest,
-        "reference profile diverged:\n{log}"
+        "{name}: reference profile diverged:\n{log}"
     );
     // The serving path (frames through the device service) ends in the same state.
     let serve = log
         .lines()
         .find(|l| l.starts_with("bench serve firmware: ") && l.contains("whole stream"))
         .unwrap();
-    assert!(serve.ends_with(&format!("{fw_digest:016x}")), "{serve}");
+    assert!(
+        serve.ends_with(&format!("{fw_digest:016x}")),
+        "{name}: {serve}"
+    );
     // Every rollback reason happened on both profiles.
-    for (name, r) in [("firmware", fw_rollbacks), ("reference", ref_rollbacks)] {
+    for (profile, r) in [("firmware", fw_rollbacks), ("reference", ref_rollbacks)] {
         assert!(
             r.iter().all(|&c| c > 0),
-            "{name}: rollbacks by reason {r:?}"
+            "{profile}: rollbacks by reason {r:?}"
         );
     }
+    println!(
+        "{name}: both profiles end in the host's digests ({fw_digest:016x}, {ref_digest:016x})"
+    );
+    log
+}
+
+#[test]
+fn device_and_host_end_in_the_same_state() {
+    let log = bench_on(&Board::mps2_an386(cgpi_tests::firmware("cgpi-fw-bench")));
+    check_budgets(&log);
+}
+
+/// The Cortex-M7 (mps2-an500): the same instruction set as the M4F, so the
+/// same instruction budgets.
+#[test]
+fn the_cortex_m7_ends_in_the_hosts_digests() {
+    let elf =
+        cgpi_host::qemu::find_image("cgpi-fw-bench-mps2-an500").unwrap_or_else(|e| panic!("{e}"));
+    let log = bench_on(&Board::mps2_an500(elf));
+    check_budgets(&log);
+}
+
+/// The Cortex-M3 (mps2-an385, no FPU): every float operation is a call into
+/// the compiler's soft-float routines, which must give the IEEE bits the
+/// FPU gives. Its counts are budgeted on their own (soft float costs tens
+/// of instructions per operation).
+#[test]
+fn the_cortex_m3_soft_float_ends_in_the_hosts_digests() {
+    let elf =
+        cgpi_host::qemu::find_image("cgpi-fw-bench-mps2-an385").unwrap_or_else(|e| panic!("{e}"));
+    let log = bench_on(&Board::mps2_an385(elf));
+    let fw_full = figure(
+        &log,
+        "bench firmware N=",
+        "full step (proposal + verification over |V| = M) mean",
+    );
+    let fw_mean = figure(&log, "bench firmware N=", "mean instructions/step");
+    let ref_full = figure(
+        &log,
+        "bench reference N=",
+        "full step (proposal + verification over |V| = M) mean",
+    );
+    println!("mps2-an385 (soft float): firmware full step {fw_full}, mean step {fw_mean}, reference full step {ref_full} instructions");
+    assert!(
+        fw_full <= budget::SOFT_FLOAT_FIRMWARE_FULL_STEP,
+        "firmware full step {fw_full}"
+    );
+    assert!(
+        fw_mean <= budget::SOFT_FLOAT_FIRMWARE_MEAN_STEP,
+        "firmware mean step {fw_mean}"
+    );
+    assert!(
+        ref_full <= budget::SOFT_FLOAT_REFERENCE_FULL_STEP,
+        "reference full step {ref_full}"
+    );
 }
 
 /// The address of a symbol of an ELF, from `nm` (binutils).
@@ -210,10 +278,7 @@ fn serving_ram<const N: usize, const F: usize, const H: usize, const M: usize>(
     let top = symbol(elf, "_stack_start");
     let mut machine = Qemu::boot(board, true).unwrap_or_else(|e| panic!("{e}"));
     let transport = SerialTransport::open(&machine.pty, 115_200).expect("open the pty");
-    let options = LinkOptions {
-        timeout: Duration::from_millis(1500),
-        retries: 6,
-    };
+    let options = LinkOptions::default();
     let mut link: Link<SerialTransport, N, F> =
         Link::connect(transport, options).expect("handshake with the firmware");
     assert_eq!(
@@ -318,6 +383,18 @@ fn the_serving_firmware_fits_its_ram_budget() {
         Board::mps2_an386(cgpi_tests::firmware("cgpi-fw")),
         budget::FIRMWARE_RAM,
     );
+}
+
+/// ... on the Cortex-M7 and Cortex-M3 images...
+#[test]
+fn the_cortex_m7_and_m3_firmware_fit_the_ram_budget() {
+    for (board, image) in [
+        (Board::mps2_an500 as fn(_) -> Board, "cgpi-fw-mps2-an500"),
+        (Board::mps2_an385, "cgpi-fw-mps2-an385"),
+    ] {
+        let elf = cgpi_host::qemu::find_image(image).unwrap_or_else(|e| panic!("{e}"));
+        check_ram::<{ fw::N }, { fw::F }, { fw::H }, { fw::M }>(board(elf), budget::FIRMWARE_RAM);
+    }
 }
 
 /// ... and on the Nucleo-F446RE image (with its 1 KiB receive ring), run on

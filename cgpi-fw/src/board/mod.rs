@@ -5,7 +5,18 @@
 //! selected by a cargo feature; each provides the same free functions.
 //! Must not touch: protocol or adapter logic.
 
-#[cfg(all(feature = "board-qemu", feature = "board-nucleo-f446re"))]
+// The boards: one feature each. `board-qemu` is QEMU's mps2-an386
+// (Cortex-M4F); `board-mps2-an385` (Cortex-M3, soft float) and
+// `board-mps2-an500` (Cortex-M7) are the same FPGA image family, with the
+// same CMSDK UART0 and memory map, so they share `qemu.rs`.
+#[cfg(any(
+    all(feature = "board-qemu", feature = "board-nucleo-f446re"),
+    all(feature = "board-qemu", feature = "board-mps2-an385"),
+    all(feature = "board-qemu", feature = "board-mps2-an500"),
+    all(feature = "board-nucleo-f446re", feature = "board-mps2-an385"),
+    all(feature = "board-nucleo-f446re", feature = "board-mps2-an500"),
+    all(feature = "board-mps2-an385", feature = "board-mps2-an500"),
+))]
 compile_error!("select exactly one board feature");
 
 #[cfg(feature = "board-nucleo-f446re")]
@@ -13,13 +24,34 @@ mod nucleo_f446re;
 #[cfg(feature = "board-nucleo-f446re")]
 pub use nucleo_f446re::*;
 
-#[cfg(all(feature = "board-qemu", not(feature = "board-nucleo-f446re")))]
+#[cfg(all(
+    any(
+        feature = "board-qemu",
+        feature = "board-mps2-an385",
+        feature = "board-mps2-an500"
+    ),
+    not(feature = "board-nucleo-f446re")
+))]
 mod qemu;
-#[cfg(all(feature = "board-qemu", not(feature = "board-nucleo-f446re")))]
+#[cfg(all(
+    any(
+        feature = "board-qemu",
+        feature = "board-mps2-an385",
+        feature = "board-mps2-an500"
+    ),
+    not(feature = "board-nucleo-f446re")
+))]
 pub use qemu::*;
 
-#[cfg(not(any(feature = "board-qemu", feature = "board-nucleo-f446re")))]
-compile_error!("select a board feature: board-qemu (default) or board-nucleo-f446re");
+#[cfg(not(any(
+    feature = "board-qemu",
+    feature = "board-nucleo-f446re",
+    feature = "board-mps2-an385",
+    feature = "board-mps2-an500"
+)))]
+compile_error!(
+    "select a board feature: board-qemu (default), board-nucleo-f446re, board-mps2-an385 or board-mps2-an500"
+);
 
 use core::sync::atomic::{AtomicU32, Ordering};
 use cortex_m::peripheral::syst::SystClkSource;

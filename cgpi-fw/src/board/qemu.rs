@@ -1,6 +1,10 @@
-//! QEMU `-machine mps2-an386 -cpu cortex-m4`: CMSDK APB UART0 at
-//! `0x4000_4000`, polled, with its RX interrupt enabled only to wake `wfi`;
-//! semihosting for logs and exit codes.
+//! QEMU's MPS2 FPGA images: `-machine mps2-an386 -cpu cortex-m4`
+//! (`board-qemu`), `mps2-an385 -cpu cortex-m3` (`board-mps2-an385`, no FPU:
+//! `thumbv7m-none-eabi`, soft float) and `mps2-an500 -cpu cortex-m7`
+//! (`board-mps2-an500`). All three have a CMSDK APB UART0 at `0x4000_4000`
+//! (its RX interrupt is external interrupt 0) and the same memory map
+//! (`memory-qemu.x`). UART0 is polled, with its RX interrupt enabled only to
+//! wake `wfi`; semihosting for logs and exit codes.
 //!
 //! QEMU's CMSDK UART holds one received byte and back-pressures the host
 //! side (the pty keeps the rest), so polling loses nothing.
@@ -22,6 +26,13 @@ const UART0_RX_IRQ: i16 = 0;
 const SYSCLK_HZ: u32 = 25_000_000;
 
 /// Board name reported in logs.
+#[cfg(feature = "board-mps2-an385")]
+pub const NAME: &str = "qemu-mps2-an385";
+/// Board name reported in logs.
+#[cfg(feature = "board-mps2-an500")]
+pub const NAME: &str = "qemu-mps2-an500";
+/// Board name reported in logs.
+#[cfg(not(any(feature = "board-mps2-an385", feature = "board-mps2-an500")))]
 pub const NAME: &str = "qemu-mps2-an386";
 
 fn reg(offset: usize) -> *mut u32 {
