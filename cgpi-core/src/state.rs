@@ -6,13 +6,16 @@
 //! in place), so a bad blob leaves the running adapter bit-identical and no
 //! second adapter is ever on the stack.
 //!
-//! # Format (version 2)
+//! # Format (version 3)
 //!
 //! The postcard encoding of the tuple
-//! `(StateHeader { magic: *b"CGPI", version: 2, numerics, dims: [n, f, h, k, m] }, Adapter)`,
-//! where `numerics` is the [`crate::NUMERICS_VERSION`] of the writer: a blob
-//! of other numerics is refused (its memory and parameters would continue
-//! with different arithmetic). Version 1 had no `numerics` field.
+//! `(StateHeader { magic: *b"CGPI", version: 3, numerics, dims: [n, f, h, k, m] }, Adapter)`,
+//! followed by its check: the CRC-32/ISO-HDLC of every byte before it, 4
+//! bytes little-endian ([`STATE_CHECK_LEN`]). `numerics` is the
+//! [`crate::NUMERICS_VERSION`] of the writer: a blob of other numerics is
+//! refused (its memory and parameters would continue with different
+//! arithmetic). Version 2 was the same without the check; version 1 had no
+//! `numerics` field either.
 //! `Adapter` is its serde derive: configuration, retained state (`phi`, then
 //! `omega`), verification memory (entries in storage order, then the ring
 //! index), the pending decision, the counters. Floats are little-endian IEEE
@@ -35,7 +38,15 @@ use crate::step::{validate_step, Candidate, K};
 /// First bytes of every state blob.
 pub const STATE_MAGIC: [u8; 4] = *b"CGPI";
 /// Version of the state blob format.
-pub const STATE_VERSION: u16 = 2;
+pub const STATE_VERSION: u16 = 3;
+
+/// Bytes of the check that ends every blob: the CRC-32/ISO-HDLC (the frame
+/// CRC of the wire protocol) of all the bytes before it, little-endian.
+pub const STATE_CHECK_LEN: usize = 4;
+
+/// The older format version whose blobs an import still recognises (to
+/// refuse them by version): version 2, the current layout without the check.
+const OLD_VERSION: u16 = 2;
 
 /// The blob header: magic, format version and the adapter's capacities.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
@@ -63,8 +74,9 @@ pub enum StateError {
     BufferTooSmall { needed: u32 },
     /// The blob does not start with [`STATE_MAGIC`].
     BadMagic,
-    /// A format version this build does not read.
-    UnsupportedVersion { found: u16 },
+    /// A format version this build does not read: `found` in the blob,
+    /// `expected` ([`STATE_VERSION`]) by this build.
+    UnsupportedVersion { found: u16, expected: u16 },
     /// The blob was written with other numerics ([`crate::NUMERICS_VERSION`]).
     NumericsMismatch { found: u16, expected: u16 },
     /// The blob was written by an adapter with other capacities.
@@ -80,6 +92,10 @@ pub enum StateError {
     /// The second pass of an import ([`ImportPass::Apply`]) read a part
     /// whose bytes differ from those the first pass checked.
     Changed,
+    /// The blob's check fails: the CRC-32 of its bytes (`computed`) is not
+    /// the one stored in its last 4 bytes (`found`). The blob is corrupt
+    /// or truncated; nothing else of it is trusted.
+    Checksum { found: u32, computed: u32 },
 }
 
 impl fmt::Display for StateError {
@@ -89,8 +105,8 @@ impl fmt::Display for StateError {
                 write!(f, "state needs a {needed}-byte buffer")
             }
             StateError::BadMagic => f.write_str("not a CGPI state blob (bad magic)"),
-            StateError::UnsupportedVersion { found } => {
-                write!(f, "state format version {found} is not supported (this build reads {STATE_VERSION})")
+            StateError::UnsupportedVersion { found, expected } => {
+                write!(f, "state format version {found} is not supported (this build reads version {expected})")
             }
             StateError::NumericsMismatch { found, expected } => write!(
                 f,
@@ -106,6 +122,10 @@ impl fmt::Display for StateError {
             StateError::Corrupt(part) => write!(f, "state blob: {part:?} breaks an invariant"),
             StateError::Changed => f.write_str(
                 "state blob changed between the check and the apply pass of its import",
+            ),
+            StateError::Checksum { found, computed } => write!(
+                f,
+                "state blob fails its CRC-32 check (stored {found:#010x}, computed {computed:#010x}): it is corrupt or truncated"
             ),
         }
     }
@@ -145,6 +165,37 @@ impl Flavor for Count {
     }
 }
 
+/// One byte into a CRC-32/ISO-HDLC register (reflected, table of
+/// [`crate::wire::frame::CRC`]): start from `!0`, end with `!register`.
+fn crc_step(register: u32, byte: u8) -> u32 {
+    let table = crate::wire::frame::CRC.table();
+    let i = usize::from((register as u8) ^ byte);
+    table.first().and_then(|t| t.get(i)).copied().unwrap_or(0) ^ (register >> 8)
+}
+
+/// Passes the bytes on to `inner` and ends them with their CRC-32: the
+/// check of a state blob.
+struct Checked<Fl> {
+    inner: Fl,
+    register: u32,
+}
+
+impl<Fl: Flavor> Flavor for Checked<Fl> {
+    type Output = Fl::Output;
+    fn try_push(&mut self, data: u8) -> postcard::Result<()> {
+        self.register = crc_step(self.register, data);
+        self.inner.try_push(data)
+    }
+    fn try_extend(&mut self, data: &[u8]) -> postcard::Result<()> {
+        self.register = data.iter().fold(self.register, |r, &b| crc_step(r, b));
+        self.inner.try_extend(data)
+    }
+    fn finalize(mut self) -> postcard::Result<Fl::Output> {
+        self.inner.try_extend(&(!self.register).to_le_bytes())?;
+        self.inner.finalize()
+    }
+}
+
 /// 64-bit FNV-1a of a value's postcard encoding (the configuration digest
 /// of the wire protocol's `Info`).
 pub fn fnv1a<T: Serialize + ?Sized>(value: &T) -> u64 {
@@ -171,9 +222,14 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         self.serialize_state_with(Count(0)).unwrap_or(0)
     }
 
-    /// Streams the state blob into any postcard flavor (no buffer needed).
+    /// Streams the state blob, its check included, into any postcard
+    /// flavor (no buffer needed).
     pub fn serialize_state_with<Fl: Flavor>(&self, flavor: Fl) -> postcard::Result<Fl::Output> {
-        postcard::serialize_with_flavor(&(Self::header(), self), flavor)
+        let checked = Checked {
+            inner: flavor,
+            register: !0,
+        };
+        postcard::serialize_with_flavor(&(Self::header(), self), checked)
     }
 
     /// Writes the whole state (parameters, optimiser, memory, pending
@@ -185,13 +241,15 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
                 needed: needed as u32,
             });
         }
-        postcard::to_slice(&(Self::header(), self), buf).map_err(|_| StateError::BufferTooSmall {
-            needed: needed as u32,
-        })
+        self.serialize_state_with(postcard::ser_flavors::Slice::new(buf))
+            .map_err(|_| StateError::BufferTooSmall {
+                needed: needed as u32,
+            })
     }
 
-    /// A 64-bit FNV-1a digest of the state blob: equal digests mean, up to
-    /// hash collisions, bit-identical adapters.
+    /// A 64-bit FNV-1a digest of the state blob (all of it, its check
+    /// included): equal digests mean, up to hash collisions, bit-identical
+    /// adapters.
     pub fn digest(&self) -> u64 {
         self.serialize_state_with(Fnv1a(FNV_OFFSET)).unwrap_or(0)
     }
@@ -214,11 +272,12 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
     /// In place, without a second adapter (which a microcontroller could not
     /// hold on its stack): a [`StateImport`] first reads and checks the blob
     /// part by part (configuration, retained state, one memory entry at a
-    /// time, pending decision, counters), each part dropped once checked;
-    /// only a blob that passes every check is read a second time, straight
-    /// into `self`.
+    /// time, pending decision, counters), each part dropped once checked,
+    /// and its CRC-32 check; only a blob that passes every check is read a
+    /// second time, straight into `self`. A blob whose check fails is
+    /// refused [`StateError::Checksum`], whatever else is wrong with it.
     pub fn import_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
-        let mut import = StateImport::<N, F, H, M>::new();
+        let mut import = StateImport::<N, F, H, M>::new(bytes.len());
         import.run(self, bytes)?;
         let mut import = import.into_apply();
         import.run(self, bytes)
@@ -228,8 +287,8 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
 /// What a pass of a [`StateImport`] does with the parts it reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ImportPass {
-    /// Decode and check every part, and note its digest; the adapter is
-    /// not touched.
+    /// Decode and check every part, note its digest, and verify the blob's
+    /// CRC-32 check; the adapter is not touched.
     Check,
     /// Decode every part again, compare its digest with the checked pass's,
     /// and write it into the adapter.
@@ -237,7 +296,7 @@ pub enum ImportPass {
 }
 
 /// The parts of a blob in the order an import reads them (the field order
-/// of the `Adapter` serde derive, after the header).
+/// of the `Adapter` serde derive, after the header, then the check).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Part {
     Header,
@@ -251,6 +310,10 @@ enum Part {
     Oldest,
     Pending,
     Counters,
+    /// The 4-byte CRC-32 at the end.
+    Check,
+    /// Check pass, after a refusal: the rest of the blob is only hashed.
+    Skip,
     End,
 }
 
@@ -268,24 +331,33 @@ impl Part {
             Part::Oldest => 7,
             Part::Pending => 8,
             Part::Counters => 9,
-            Part::Entry(_) | Part::End => return None,
+            Part::Check => 10,
+            Part::Entry(_) | Part::Skip | Part::End => return None,
         })
     }
 }
 
 /// Parts of a blob that are not memory entries.
-const FIXED_PARTS: usize = 10;
+const FIXED_PARTS: usize = 11;
 
 /// A state import that reads a blob one part at a time, in two passes over
 /// the same bytes, so that no buffer ever holds the whole blob.
 ///
 /// The [`ImportPass::Check`] pass decodes and checks every part (each
-/// invariant [`Adapter::import_state`] promises) and notes each part's
-/// 64-bit FNV-1a digest; the adapter is untouched, so a blob that fails
-/// leaves it bit-identical. The [`ImportPass::Apply`] pass
-/// ([`StateImport::into_apply`]) reads the same bytes again, refuses a part
-/// whose digest differs from the checked one ([`StateError::Changed`])
-/// before writing it, and writes every other part into the adapter; its
+/// invariant [`Adapter::import_state`] promises), notes each part's 64-bit
+/// FNV-1a digest, and runs the CRC-32 of the blob's bytes; the adapter is
+/// untouched, so a blob that fails leaves it bit-identical. The Check pass
+/// refuses only at its end ([`StateImport::finish`], after the blob's last
+/// byte): a blob whose CRC-32 check fails is refused
+/// [`StateError::Checksum`] whatever else is wrong with it (every
+/// single-byte corruption is); a blob whose check holds gets the refusal of
+/// the first part that failed, if any. (A whole blob of format version 2,
+/// which had no check, is refused [`StateError::UnsupportedVersion`].)
+///
+/// The [`ImportPass::Apply`] pass ([`StateImport::into_apply`]) reads the
+/// same bytes again, refuses a part whose digest differs from the checked
+/// one ([`StateError::Changed`], the only refusal of an Apply pass) before
+/// writing it, and writes every other part into the adapter; its
 /// [`StateImport::finish`] refreshes the derived state. An Apply pass that
 /// stops early leaves the adapter holding part of the blob
 /// ([`StateImport::wrote`]): the device service refuses to compute on such
@@ -304,6 +376,20 @@ pub struct StateImport<const N: usize, const F: usize, const H: usize, const M: 
     memory_len: u16,
     finite: bool,
     wrote: bool,
+    /// Length of the blob.
+    total: u32,
+    /// Bytes of the blob read by this pass.
+    pos: u32,
+    /// CRC-32 register over the bytes before the check.
+    register: u32,
+    /// The blob's last [`STATE_CHECK_LEN`] bytes: its stored check.
+    stored: [u8; STATE_CHECK_LEN],
+    /// Check pass: the first part that failed.
+    refusal: Option<StateError>,
+    /// The header names [`OLD_VERSION`] (read without the check).
+    old: bool,
+    /// A Check pass that finished and passed.
+    passed: bool,
     fixed: [u64; FIXED_PARTS],
     entries: [u64; M],
 }
@@ -312,34 +398,46 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Default
     for StateImport<N, F, H, M>
 {
     fn default() -> Self {
-        Self::new()
+        Self::new(0)
     }
 }
 
 impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport<N, F, H, M> {
-    /// The Check pass of a new import.
-    pub fn new() -> Self {
+    /// The Check pass of a new import of a blob of `total` bytes.
+    pub fn new(total: usize) -> Self {
         StateImport {
             pass: ImportPass::Check,
             next: Part::Header,
             memory_len: 0,
             finite: true,
             wrote: false,
+            total: u32::try_from(total).unwrap_or(u32::MAX),
+            pos: 0,
+            register: !0,
+            stored: [0; STATE_CHECK_LEN],
+            refusal: None,
+            old: false,
+            passed: false,
             fixed: [0; FIXED_PARTS],
             entries: [0; M],
         }
     }
 
-    /// The Apply pass over the same blob, after a Check pass that finished.
-    /// (After anything else, the Apply pass refuses the first part.)
+    /// The Apply pass over the same blob, after a Check pass that finished
+    /// and passed. (After anything else, the Apply pass refuses the first
+    /// part.)
     pub fn into_apply(self) -> Self {
-        let checked = self.pass == ImportPass::Check && self.next == Part::End;
+        let checked = self.pass == ImportPass::Check && self.passed;
         StateImport {
             pass: ImportPass::Apply,
             next: if checked { Part::Header } else { Part::End },
             memory_len: 0,
             finite: true,
             wrote: false,
+            pos: 0,
+            register: !0,
+            refusal: None,
+            passed: false,
             ..self
         }
     }
@@ -359,7 +457,8 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
         self.wrote
     }
 
-    /// Reads the whole blob `bytes`: every part, then [`Self::finish`].
+    /// Reads the whole blob `bytes` (of the length given to [`Self::new`]):
+    /// every part, then [`Self::finish`].
     pub fn run(
         &mut self,
         adapter: &mut Adapter<N, F, H, M>,
@@ -370,38 +469,138 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
             match self.part(adapter, rest)? {
                 Some(used) => rest = rest.get(used..).unwrap_or(&[]),
                 // The blob ends inside a part.
-                None => return Err(StateError::Decode),
+                None => break,
             }
         }
         if !rest.is_empty() {
-            return Err(StateError::TrailingBytes);
+            let e = self.refused(StateError::TrailingBytes);
+            if self.pass == ImportPass::Apply {
+                return Err(e);
+            }
         }
         self.finish(adapter)
     }
 
-    /// After the blob's last byte: an error if a part is missing. Ending an
-    /// Apply pass, recomputes the memory's cached terms of `J(phi_t)`.
+    /// After the blob's last byte: the verdict. Ending a Check pass, its
+    /// refusal, if any: [`StateError::Checksum`] if the blob's check fails,
+    /// else the first failed part's. Ending an Apply pass, recomputes the
+    /// memory's cached terms of `J(phi_t)`.
     pub fn finish(&mut self, adapter: &mut Adapter<N, F, H, M>) -> Result<(), StateError> {
-        if !self.complete() {
-            return Err(StateError::Decode);
-        }
         if self.pass == ImportPass::Apply {
+            if !self.complete() {
+                return Err(StateError::Changed);
+            }
             adapter
                 .memory
                 .refresh_terms(&adapter.retained.params, adapter.config.alpha);
+            return Ok(());
         }
-        Ok(())
+        if self.pos < self.total {
+            // Fewer bytes than announced.
+            self.refuse(StateError::Decode);
+        }
+        let whole_old = self.old && self.refusal.is_none() && self.complete();
+        let computed = !self.register;
+        let found = u32::from_le_bytes(self.stored);
+        let verdict = if whole_old || (self.old && computed == found) {
+            Err(StateError::UnsupportedVersion {
+                found: OLD_VERSION,
+                expected: STATE_VERSION,
+            })
+        } else if computed != found || (self.total as usize) < STATE_CHECK_LEN {
+            Err(StateError::Checksum { found, computed })
+        } else if let Some(e) = self.refusal {
+            Err(e)
+        } else if !self.complete() {
+            Err(StateError::Decode)
+        } else {
+            Ok(())
+        };
+        self.next = Part::End;
+        self.passed = verdict.is_ok();
+        verdict
+    }
+
+    /// Check pass: notes the first refusal; the rest of the blob is only
+    /// hashed. Apply pass: any refusal is [`StateError::Changed`] (the
+    /// Check pass accepted these bytes).
+    fn refuse(&mut self, e: StateError) {
+        if self.pass == ImportPass::Check {
+            if self.refusal.is_none() {
+                self.refusal = Some(e);
+            }
+            if self.next != Part::End {
+                self.next = Part::Skip;
+            }
+        }
+    }
+
+    /// [`Self::refuse`], and the error to return now: none in a Check pass
+    /// (its refusals wait for the check), `Changed` in an Apply pass.
+    fn refused(&mut self, e: StateError) -> StateError {
+        self.refuse(e);
+        if self.pass == ImportPass::Check {
+            self.refusal.unwrap_or(e)
+        } else {
+            StateError::Changed
+        }
+    }
+
+    /// Takes `bytes`, the next bytes of the blob, into the running check.
+    fn absorb(&mut self, bytes: &[u8]) {
+        let body = self.total.saturating_sub(STATE_CHECK_LEN as u32);
+        for &b in bytes {
+            if self.pos < body {
+                self.register = crc_step(self.register, b);
+            } else if let Some(s) = self.stored.get_mut((self.pos - body) as usize) {
+                *s = b;
+            }
+            self.pos = self.pos.saturating_add(1);
+        }
     }
 
     /// Reads the next part from the front of `input`: `Some(bytes used)`,
     /// or `None` when `input` holds only the beginning of the part (or is
-    /// empty). After the last part, any input is [`StateError::TrailingBytes`].
+    /// empty). A Check pass refuses nothing here (see [`Self::finish`]); an
+    /// Apply pass refuses a part that differs from the checked one.
     pub fn part(
         &mut self,
         adapter: &mut Adapter<N, F, H, M>,
         input: &[u8],
     ) -> Result<Option<usize>, StateError> {
+        match self.part_inner(adapter, input) {
+            Ok(used) => Ok(used),
+            Err(e) => {
+                let e = self.refused(e);
+                match (self.pass, self.next) {
+                    // Noted; the rest of the bytes is only hashed.
+                    (ImportPass::Check, Part::Skip) => Ok(Some(0)),
+                    // Bytes after the blob's end: left unread.
+                    (ImportPass::Check, _) => Ok(None),
+                    (ImportPass::Apply, _) => Err(e),
+                }
+            }
+        }
+    }
+
+    fn part_inner(
+        &mut self,
+        adapter: &mut Adapter<N, F, H, M>,
+        input: &[u8],
+    ) -> Result<Option<usize>, StateError> {
         let corrupt = |part| Err(StateError::Corrupt(part));
+        // The parts end where the check begins (a blob of the old version
+        // has none).
+        let end = if self.old {
+            self.total
+        } else {
+            self.total.saturating_sub(STATE_CHECK_LEN as u32)
+        };
+        let room = end.saturating_sub(self.pos) as usize;
+        let rest = (self.total.saturating_sub(self.pos)) as usize;
+        let body = input.get(..room.min(input.len())).unwrap_or(&[]);
+        // Every byte of the part is available: it cannot be incomplete.
+        let whole = body.len() == room;
         // Parameters and moments: non-finite values are refused once all
         // three sets have decoded (at the second moment).
         let note_finite = |p: &Params<F, H>, s: &mut Self| -> Result<(), StateError> {
@@ -410,27 +609,39 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
         };
         let part = self.next;
         let used = match part {
-            Part::Header => {
-                self.read::<StateHeader>(input, |h, _| check_header::<N, F, H, M>(h), |_| {})?
-            }
+            Part::Header => self.read::<StateHeader>(
+                body,
+                whole,
+                |h, s| {
+                    if h.magic == STATE_MAGIC && h.version == OLD_VERSION {
+                        s.old = true;
+                        Ok(())
+                    } else {
+                        check_header::<N, F, H, M>(h)
+                    }
+                },
+                |_| {},
+            )?,
             Part::Config => self.read::<Config>(
-                input,
+                body,
+                whole,
                 |c, _| c.validate(M).map_err(StateError::InvalidConfig),
                 |c| adapter.config = c,
             )?,
-            Part::Params => {
-                self.read::<Params<F, H>>(input, note_finite, |p| adapter.retained.params = p)?
-            }
+            Part::Params => self
+                .read::<Params<F, H>>(body, whole, note_finite, |p| adapter.retained.params = p)?,
             Part::Step => self.read::<u32>(
-                input,
+                body,
+                whole,
                 |_, _| Ok(()),
                 |t| adapter.retained.optimizer.step = t,
             )?,
-            Part::FirstMoment => {
-                self.read::<Params<F, H>>(input, note_finite, |p| adapter.retained.optimizer.m = p)?
-            }
+            Part::FirstMoment => self.read::<Params<F, H>>(body, whole, note_finite, |p| {
+                adapter.retained.optimizer.m = p
+            })?,
             Part::SecondMoment => self.read::<Params<F, H>>(
-                input,
+                body,
+                whole,
                 |p, s| {
                     note_finite(p, s)?;
                     if s.finite {
@@ -442,7 +653,8 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
                 |p| adapter.retained.optimizer.v = p,
             )?,
             Part::MemoryLen => self.read::<u32>(
-                input,
+                body,
+                whole,
                 |&len, s| match u16::try_from(len) {
                     Ok(len) if usize::from(len) <= M => {
                         s.memory_len = len;
@@ -453,7 +665,8 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
                 |_| adapter.memory.restore_begin(),
             )?,
             Part::Entry(_) => self.read::<MemoryEntry<N, F>>(
-                input,
+                body,
+                whole,
                 |e, _| {
                     if e.is_well_formed() {
                         Ok(())
@@ -464,7 +677,8 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
                 |e| adapter.memory.restore_entry(e),
             )?,
             Part::Oldest => self.read::<u16>(
-                input,
+                body,
+                whole,
                 |&oldest, s| {
                     if VerificationMemory::<N, F, M>::ring_well_formed(
                         usize::from(s.memory_len),
@@ -478,7 +692,8 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
                 |oldest| adapter.memory.restore_end(oldest),
             )?,
             Part::Pending => self.read::<Option<Vec<Candidate<F>, N>>>(
-                input,
+                body,
+                whole,
                 |p, _| match p.as_deref() {
                     Some(p) => validate_step::<N, F>(p)
                         .map(|_| ())
@@ -488,12 +703,34 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
                 |p| adapter.pending = p,
             )?,
             Part::Counters => {
-                self.read::<Counters>(input, |_, _| Ok(()), |c| adapter.counters = c)?
+                let used =
+                    self.read::<Counters>(body, whole, |_, _| Ok(()), |c| adapter.counters = c)?;
+                // The counters end the parts: bytes between them and the
+                // check are not part of a blob.
+                if used.is_some_and(|n| n != room) {
+                    return Err(StateError::TrailingBytes);
+                }
+                used
+            }
+            Part::Check => {
+                let Some(check) = input.get(..STATE_CHECK_LEN) else {
+                    return Ok(None);
+                };
+                self.read::<[u8; STATE_CHECK_LEN]>(check, true, |_, _| Ok(()), |_| {})?
+            }
+            Part::Skip => {
+                let n = rest.min(input.len());
+                self.absorb(input.get(..n).unwrap_or(&[]));
+                if self.pos >= self.total {
+                    self.next = Part::End;
+                }
+                return Ok(if n == 0 { None } else { Some(n) });
             }
             Part::End if input.is_empty() => None,
             Part::End => return Err(StateError::TrailingBytes),
         };
-        if used.is_some() {
+        if let Some(n) = used {
+            self.absorb(input.get(..n).unwrap_or(&[]));
             self.next = match part {
                 Part::Header => Part::Config,
                 Part::Config => Part::Params,
@@ -507,7 +744,9 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
                 Part::Entry(_) => Part::Oldest,
                 Part::Oldest => Part::Pending,
                 Part::Pending => Part::Counters,
-                Part::Counters | Part::End => Part::End,
+                Part::Counters if self.old => Part::End,
+                Part::Counters => Part::Check,
+                Part::Check | Part::Skip | Part::End => Part::End,
             };
         }
         Ok(used)
@@ -515,21 +754,26 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
 
     /// Decodes one part of type `T` from the front of `input`, checks it
     /// (both passes), notes or compares its digest, and (Apply pass) hands
-    /// it to `apply`. Not inlined: the stack holds one part at a time.
+    /// it to `apply`. `whole`: `input` holds every byte the part may use.
+    /// Not inlined: the stack holds one part at a time.
     #[inline(never)]
     fn read<'a, T: Deserialize<'a>>(
         &mut self,
         input: &'a [u8],
+        whole: bool,
         check: impl FnOnce(&T, &mut Self) -> Result<(), StateError>,
         apply: impl FnOnce(T),
     ) -> Result<Option<usize>, StateError> {
         let (value, rest) = match postcard::take_from_bytes::<T>(input) {
             Ok(x) => x,
-            Err(postcard::Error::DeserializeUnexpectedEnd) => return Ok(None),
+            Err(postcard::Error::DeserializeUnexpectedEnd)
+                if !whole && input.len() < state_part_len::<N, F, H, M>() =>
+            {
+                return Ok(None)
+            }
             Err(_) => return Err(StateError::Decode),
         };
         let used = input.len() - rest.len();
-        check(&value, self)?;
         let digest = input
             .get(..used)
             .unwrap_or(&[])
@@ -547,10 +791,12 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
         match self.pass {
             ImportPass::Check => *slot = digest,
             ImportPass::Apply if *slot != digest => return Err(StateError::Changed),
-            ImportPass::Apply => {
-                self.wrote = true;
-                apply(value);
-            }
+            ImportPass::Apply => {}
+        }
+        check(&value, self)?;
+        if self.pass == ImportPass::Apply {
+            self.wrote = true;
+            apply(value);
         }
         Ok(Some(used))
     }
@@ -594,6 +840,7 @@ fn check_header<const N: usize, const F: usize, const H: usize, const M: usize>(
     if header.version != STATE_VERSION {
         return Err(StateError::UnsupportedVersion {
             found: header.version,
+            expected: STATE_VERSION,
         });
     }
     if header.numerics != crate::NUMERICS_VERSION {

@@ -157,31 +157,61 @@ fn state_blob_errors_are_typed_and_harmless() {
         })
     );
 
+    // The blob ends with its check, the CRC-32 of every byte before it.
+    let body = blob.len() - 4;
+    assert_eq!(
+        blob[body..],
+        common::crc32_bitwise(&blob[..body]).to_le_bytes()
+    );
+
     let mut target = busy_adapter();
     let before = target.digest();
     let before_value = target.clone();
-    let mut check = |bytes: &[u8], want: StateError| {
-        assert_eq!(target.import_state(bytes), Err(want));
+    let mut refuses = |bytes: &[u8], want: &dyn Fn(&StateError) -> bool| {
+        let got = target.import_state(bytes);
+        assert!(
+            matches!(&got, Err(e) if want(e)),
+            "unexpected import result {got:?}"
+        );
         assert_eq!(target.digest(), before, "a failed import changed the state");
         // Import is in place: even a blob that fails at its last byte
         // (trailing bytes, cut-off counters) leaves every field, the cached
         // terms of J included, as it was.
         assert_eq!(target, before_value, "a failed import changed the adapter");
     };
+    let is = |want: StateError| move |e: &StateError| *e == want;
+    let checksum = |e: &StateError| matches!(e, StateError::Checksum { .. });
+    // Edited without sealing: the check fails first, whatever was edited.
     let mut bad = blob.clone();
     bad[0] = b'X';
-    check(&bad, StateError::BadMagic);
+    refuses(&bad, &checksum);
+    // Edited and sealed again: the content's own checks.
+    refuses(&common::seal(bad), &is(StateError::BadMagic));
     let mut bad = blob.clone();
     bad[4] = 9; // version varint
-    check(&bad, StateError::UnsupportedVersion { found: 9 });
+    refuses(
+        &common::seal(bad),
+        &is(StateError::UnsupportedVersion {
+            found: 9,
+            expected: 3,
+        }),
+    );
+    assert_eq!(
+        StateError::UnsupportedVersion {
+            found: 2,
+            expected: 3
+        }
+        .to_string(),
+        "state format version 2 is not supported (this build reads version 3)"
+    );
     let mut bad = blob.clone();
     bad[5] = 1; // numerics version varint
-    check(
-        &bad,
-        StateError::NumericsMismatch {
+    refuses(
+        &common::seal(bad),
+        &is(StateError::NumericsMismatch {
             found: 1,
             expected: cgpi_core::NUMERICS_VERSION,
-        },
+        }),
     );
     assert_eq!(
         StateError::NumericsMismatch {
@@ -193,19 +223,27 @@ fn state_blob_errors_are_typed_and_harmless() {
     );
     let mut bad = blob.clone();
     bad[6] = 5; // N, the first dimension varint
-    check(
-        &bad,
-        StateError::DimensionMismatch {
+    refuses(
+        &common::seal(bad),
+        &is(StateError::DimensionMismatch {
             found: [5, 3, 2, 4, 5],
             expected: [4, 3, 2, 4, 5],
-        },
+        }),
     );
+    // Cut short: the last 4 bytes are no check of the rest.
     for cut in [0, 3, 10, blob.len() / 2, blob.len() - 1] {
-        check(&blob[..cut], StateError::Decode);
+        refuses(&blob[..cut], &checksum);
     }
+    // Cut short and sealed again: not a whole encoding.
+    let mut cut = blob[..blob.len() - 5].to_vec();
+    cut.extend_from_slice(&[0; 4]);
+    refuses(&common::seal(cut), &is(StateError::Decode));
     let mut long = blob.clone();
     long.push(0);
-    check(&long, StateError::TrailingBytes);
+    refuses(&long, &checksum);
+    let mut long = blob[..body].to_vec();
+    long.extend_from_slice(&[0; 5]);
+    refuses(&common::seal(long), &is(StateError::TrailingBytes));
 
     // A blob from another capacity profile is refused by dimension.
     let other = Adapter::<5, 3, 2, 5>::new(Config::default()).unwrap();
@@ -221,7 +259,11 @@ fn state_blob_errors_are_typed_and_harmless() {
     let pos = find_first_param_offset(&blob, &a);
     let mut nan = blob.clone();
     nan[pos..pos + 4].copy_from_slice(&f32::NAN.to_le_bytes());
-    check(&nan, StateError::Corrupt(StatePart::Retained));
+    refuses(&nan, &checksum);
+    refuses(
+        &common::seal(nan),
+        &is(StateError::Corrupt(StatePart::Retained)),
+    );
 
     // And the good blob imports, in place, into exactly the exported adapter:
     // the cached terms of J(phi_t), rebuilt from the blob, equal the ones the

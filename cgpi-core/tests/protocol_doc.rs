@@ -230,6 +230,16 @@ fn golden() -> Vec<(&'static str, Vec<u8>)> {
             ),
         ),
         (
+            "error_state_checksum",
+            herr(
+                9,
+                HandlerError::State(StateError::Checksum {
+                    found: 0x0123_4567,
+                    computed: 0x89AB_CDEF,
+                }),
+            ),
+        ),
+        (
             "error_transfer_out_of_order",
             herr(
                 9,

@@ -604,35 +604,59 @@ fn state_transfer_round_trips_in_chunks() {
             expected: 0
         }))
     );
-    // A bad magic is refused at the first chunk (the header is checked as
-    // soon as it has arrived); the next chunk is out of order; nothing changes.
+    // A check pass refuses only at its last chunk, once the blob's CRC-32
+    // has been verified: a bad magic is refused there, as `Checksum`, and
+    // the next chunk is out of order; nothing changes.
+    let state_error = |e| ResponseBody::Error(WireError::Handler(HandlerError::State(e)));
     let mut bad = blob.clone();
     bad[0] = b'X';
-    let r = pass(&mut other, &mut seq, &bad[..2 * STATE_CHUNK], total);
-    assert_eq!(
-        r[0],
-        ResponseBody::Error(WireError::Handler(HandlerError::State(
-            StateError::BadMagic
-        )))
+    let r = pass(&mut other, &mut seq, &bad, total);
+    assert_eq!(r[..chunks - 1], acks(chunks - 1)[..]);
+    assert!(
+        matches!(
+            r[chunks - 1],
+            ResponseBody::Error(WireError::Handler(HandlerError::State(
+                StateError::Checksum { .. }
+            )))
+        ),
+        "{:?}",
+        r[chunks - 1]
+    );
+    // Sealed again, the bad magic is what is refused, at the same chunk.
+    let r = pass(&mut other, &mut seq, &common::seal(bad), total);
+    assert_eq!(r[..chunks - 1], acks(chunks - 1)[..]);
+    assert_eq!(r[chunks - 1], state_error(StateError::BadMagic));
+    let r = pass(&mut other, &mut seq, &blob[..STATE_CHUNK], total);
+    assert_eq!(r, acks(1));
+    seq += 1;
+    let r = call(
+        &mut other,
+        &req(
+            seq,
+            RequestBody::PutState {
+                offset: 0,
+                total: total - 1,
+                chunk: heapless::Vec::from_slice(&blob[..4]).unwrap(),
+            },
+        ),
     );
     assert_eq!(
-        r[1],
-        ResponseBody::Error(WireError::Handler(HandlerError::Transfer(
-            TransferError::OutOfOrder { expected: 0 }
-        )))
+        r.body,
+        ResponseBody::Ack,
+        "offset 0 begins a new check pass"
     );
     assert_eq!(other.adapter().digest(), before);
-    // A byte too many is refused at the end of the check pass; nothing changes.
+    // A byte too many: the last 4 bytes are no check of the rest.
     let mut long = blob.clone();
     long.push(0);
     let r = pass(&mut other, &mut seq, &long, total + 1);
     assert_eq!(r[..r.len() - 1], acks(r.len() - 1)[..]);
-    assert_eq!(
+    assert!(matches!(
         r[r.len() - 1],
         ResponseBody::Error(WireError::Handler(HandlerError::State(
-            StateError::TrailingBytes
+            StateError::Checksum { .. }
         )))
-    );
+    ));
     assert_eq!(other.adapter().digest(), before);
     // The check pass changes nothing; the apply pass imports the blob.
     assert_eq!(pass(&mut other, &mut seq, &blob, total), acks(chunks));
@@ -640,9 +664,9 @@ fn state_transfer_round_trips_in_chunks() {
     assert_eq!(pass(&mut other, &mut seq, &blob, total), acks(chunks));
     assert_eq!(other.adapter().digest(), src.digest());
     // An apply pass whose bytes differ from the checked ones is refused at
-    // the part that differs (here the last), before that part is written,
-    // and leaves the adapter holding part of a blob: it computes nothing
-    // until it is whole again.
+    // the part that differs (here the check, the last 4 bytes), before that
+    // part is written, and leaves the adapter holding part of a blob: it
+    // computes nothing until it is whole again.
     assert_eq!(pass(&mut other, &mut seq, &blob, total), acks(chunks));
     let mut changed = blob.clone();
     *changed.last_mut().unwrap() ^= 1;
@@ -664,16 +688,26 @@ fn state_transfer_round_trips_in_chunks() {
             interrupted
         );
     }
-    // A check pass alone does not make it whole; the apply pass does.
+    // A check pass alone does not make it whole, and anything but its apply
+    // pass after it ends the transfer, refused `OutOfOrder { expected: 0 }`;
+    // the device still computes nothing. Both passes make it whole.
     assert_eq!(pass(&mut other, &mut seq, &blob, total), acks(chunks));
-    seq += 1;
-    assert_eq!(
-        handler_error(&call(
-            &mut other,
-            &req(seq, RequestBody::GetState { offset: 0 })
-        )),
-        interrupted
-    );
+    for want in [
+        Some(HandlerError::Transfer(TransferError::OutOfOrder {
+            expected: 0,
+        })),
+        interrupted,
+    ] {
+        seq += 1;
+        assert_eq!(
+            handler_error(&call(
+                &mut other,
+                &req(seq, RequestBody::GetState { offset: 0 })
+            )),
+            want
+        );
+    }
+    assert_eq!(pass(&mut other, &mut seq, &blob, total), acks(chunks));
     assert_eq!(pass(&mut other, &mut seq, &blob, total), acks(chunks));
     assert_eq!(other.adapter().digest(), src.digest());
     seq += 1;
@@ -920,7 +954,7 @@ fn max_request_frame_is_exactly_what_the_device_accepts() {
     let max = info.max_request_frame as usize;
     assert_eq!(max, RX);
     assert_eq!(info.numerics_version, cgpi_core::NUMERICS_VERSION);
-    assert_eq!(info.protocol, 3);
+    assert_eq!(info.protocol, 4);
     // Non-zero garbage of exactly `max` bytes with the delimiter: read (and
     // refused as a COBS or CRC error), not Oversize; one more byte: Oversize.
     for (len, oversize) in [(max, false), (max + 1, true)] {

@@ -693,7 +693,7 @@ mod tests {
         assert!(matches!(
             link.put_state(&bad),
             Err(LinkError::Device(WireError::Handler(HandlerError::State(
-                StateError::BadMagic
+                StateError::Checksum { .. }
             ))))
         ));
         assert_eq!(link.state_digest().unwrap(), b.digest());

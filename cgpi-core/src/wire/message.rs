@@ -1,4 +1,4 @@
-//! The request and response messages of protocol version 3.
+//! The request and response messages of protocol version 4.
 //!
 //! Owns: the message types and error codes shared by the device service and
 //! every host client. Must not touch: behaviour; the service decides what a
@@ -21,7 +21,13 @@ use crate::step::{Candidate, DecideError, ObserveError, Outcome};
 ///
 /// 3: `PutState` sends the blob twice, a check pass and then an apply pass
 /// (the device holds one part of the blob at a time, never all of it).
-pub const PROTOCOL_VERSION: u16 = 3;
+///
+/// 4: state blobs of format 3 (a CRC-32 check at their end); a check pass
+/// refuses only at its last chunk; an apply pass, from its first chunk, and
+/// any refusal of it leave the device `Transfer(Interrupted)`; after a check
+/// pass only its apply pass may come; `UnsupportedVersion` names both
+/// versions; new `StateError::Checksum`.
+pub const PROTOCOL_VERSION: u16 = 4;
 
 /// State bytes carried by one `GetState` / `PutState` frame.
 pub const STATE_CHUNK: usize = 192;
@@ -173,7 +179,7 @@ pub enum TransferError {
     /// A chunk did not start where the previous one ended.
     OutOfOrder { expected: u32 },
     /// Protocol 2 only (its device staged the whole blob): the blob did not
-    /// fit the staging buffer. A protocol-3 device never sends it.
+    /// fit the staging buffer. A device of protocol 3 or later never sends it.
     TooLarge { capacity: u32 },
     /// `total` changed during a transfer, or chunks overran it.
     Inconsistent,

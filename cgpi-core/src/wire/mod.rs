@@ -1,4 +1,4 @@
-//! The serial protocol between a host and a CGPI device (version 2).
+//! The serial protocol between a host and a CGPI device (version 4).
 //!
 //! Owns: messages ([`message`]), framing ([`frame`], with COBS from the
 //! `cobs` crate) and the device-side service ([`service`]). Shared by the

@@ -21,7 +21,9 @@ use super::frame::{self, max_frame_len, Frame, FrameAccumulator};
 use super::message::*;
 use crate::adapter::Adapter;
 use crate::config::Config;
-use crate::state::{fnv1a, state_part_len, ImportPass, StateHeader, StateImport};
+use crate::state::{
+    fnv1a, state_part_len, ImportPass, StateError, StateHeader, StateImport, STATE_CHECK_LEN,
+};
 use crate::step::{DecideError, ObserveError};
 
 /// Largest request frame for capacities `N`, `F`.
@@ -59,10 +61,12 @@ enum Reply<const N: usize> {
     Cached(u32, ResponseBody<N>),
 }
 
-/// Largest state blob of an adapter.
+/// Largest state blob of an adapter, its check included.
 pub const fn state_blob_len<const N: usize, const F: usize, const H: usize, const M: usize>(
 ) -> usize {
-    StateHeader::POSTCARD_MAX_SIZE + <Adapter<N, F, H, M> as MaxSize>::POSTCARD_MAX_SIZE
+    StateHeader::POSTCARD_MAX_SIZE
+        + <Adapter<N, F, H, M> as MaxSize>::POSTCARD_MAX_SIZE
+        + STATE_CHECK_LEN
 }
 
 /// Collects bytes `[offset, offset + STATE_CHUNK)` of a serialisation.
@@ -96,10 +100,12 @@ struct Transfer<const N: usize, const F: usize, const H: usize, const M: usize, 
     received: u32,
     /// Chunks are being received (the import's pass says which).
     active: bool,
-    /// A Check pass of `total` bytes finished: offset 0 begins its Apply pass.
+    /// A Check pass of `total` bytes finished and passed: the next request
+    /// must be its Apply pass's first chunk (offset 0).
     checked: bool,
-    /// An Apply pass wrote into the adapter and did not finish: the adapter
-    /// holds part of a blob, and the service computes nothing on it.
+    /// An Apply pass began and did not finish (PROTOCOL.md §7): the adapter
+    /// may hold part of a blob, and the service computes nothing on it
+    /// until a whole `PutState`, `Configure` or `Reset`.
     torn: bool,
 }
 
@@ -108,7 +114,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize, const S: us
 {
     fn new() -> Self {
         Transfer {
-            import: StateImport::new(),
+            import: StateImport::new(0),
             part: Vec::new(),
             total: 0,
             received: 0,
@@ -118,15 +124,15 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize, const S: us
         }
     }
 
-    /// Whether the adapter holds part of a blob: an Apply pass has written
-    /// into it and not finished (it may still be receiving chunks).
+    /// Whether the adapter may hold part of a blob: an Apply pass began
+    /// and did not finish (it may still be receiving chunks).
     fn torn(&self) -> bool {
-        self.torn || (self.active && self.import.wrote())
+        self.torn
     }
 
     /// Ends the transfer; the adapter is whole again only if `whole`.
     fn stop(&mut self, whole: bool) {
-        self.torn = !whole && self.torn();
+        self.torn = !whole && self.torn;
         self.active = false;
         self.checked = false;
         self.part.clear();
@@ -358,6 +364,10 @@ impl<
                 // clears it.
                 if tag == Some(RequestBody::<N, F>::HELLO_TAG) {
                     self.cached_seq = None;
+                    // After a check pass: only its apply pass may come.
+                    if self.transfer.checked {
+                        self.transfer.stop(false);
+                    }
                     let response = match frame::decode::<Request<N, F>>(body) {
                         Ok(req) => self.dispatch(&req.body),
                         Err(_) => ResponseBody::Error(WireError::Handler(HandlerError::Decode)),
@@ -378,7 +388,32 @@ impl<
                     self.stats.duplicates = self.stats.duplicates.wrapping_add(1);
                     return Reply::Repeat;
                 }
-                let response = match frame::decode::<Request<N, F>>(body) {
+                let decoded = frame::decode::<Request<N, F>>(body);
+                // After a check pass, only its apply pass's first chunk may
+                // come (PROTOCOL.md §7): anything else ends the transfer, and
+                // is refused unless it makes a fresh adapter anyway.
+                if self.transfer.checked {
+                    match &decoded {
+                        Ok(Request {
+                            body: RequestBody::PutState { offset: 0, .. },
+                            ..
+                        }) => {}
+                        Ok(Request {
+                            body: RequestBody::Configure(_) | RequestBody::Reset,
+                            ..
+                        }) => self.transfer.stop(false),
+                        _ => {
+                            self.transfer.stop(false);
+                            return self.reply_cached(
+                                seq,
+                                ResponseBody::Error(WireError::Handler(HandlerError::Transfer(
+                                    TransferError::OutOfOrder { expected: 0 },
+                                ))),
+                            );
+                        }
+                    }
+                }
+                let response = match decoded {
                     Ok(req) => self.dispatch(&req.body),
                     Err(_) => match tag {
                         Some(t) if t >= RequestBody::<N, F>::VARIANTS => {
@@ -418,7 +453,13 @@ impl<
             max_request_frame: self.max_request_frame,
             max_response_frame: TX as u32,
             config_digest: fnv1a(self.adapter.config()),
-            state_digest: self.adapter.digest(),
+            // An adapter that may hold part of a blob has no state digest
+            // (PROTOCOL.md §7: 0, which no blob's FNV-1a is in practice).
+            state_digest: if self.transfer.torn() {
+                0
+            } else {
+                self.adapter.digest()
+            },
             boot: self.boot,
         }
     }
@@ -528,10 +569,12 @@ impl<
     }
 
     /// `PutState`: the chunks of a blob, in order, twice (PROTOCOL.md §7).
-    /// The first pass checks the blob ([`ImportPass::Check`]); offset 0
-    /// after a finished check of the same `total` begins the second pass,
-    /// which writes it into the adapter ([`ImportPass::Apply`]). Offset 0
-    /// at any other time begins a first pass.
+    /// The first pass checks the blob ([`ImportPass::Check`]) and refuses
+    /// only at its last chunk; offset 0 right after a check of the same
+    /// `total` that passed begins the second pass, which writes it into the
+    /// adapter ([`ImportPass::Apply`]): from its first chunk until its last
+    /// is acknowledged the adapter counts as holding part of a blob. Offset
+    /// 0 at any other time begins a first pass.
     #[inline(never)]
     fn put_state(&mut self, offset: u32, total: u32, chunk: &[u8]) -> ResponseBody<N> {
         let transfer = |e| ResponseBody::Error(WireError::Handler(HandlerError::Transfer(e)));
@@ -541,9 +584,10 @@ impl<
             t.stop(false);
             let import = core::mem::take(&mut t.import);
             t.import = if apply {
+                t.torn = true;
                 import.into_apply()
             } else {
-                StateImport::new()
+                StateImport::new(total as usize)
             };
             t.total = total;
             t.received = 0;
@@ -569,12 +613,7 @@ impl<
         if t.received < total {
             return ResponseBody::Ack;
         }
-        let ended = if t.part.is_empty() {
-            t.import.finish(&mut self.adapter)
-        } else {
-            Err(crate::state::StateError::TrailingBytes)
-        };
-        match ended {
+        match t.import.finish(&mut self.adapter) {
             Ok(()) if t.import.pass() == ImportPass::Check => {
                 t.active = false;
                 t.checked = true;
@@ -597,7 +636,7 @@ impl<
         t: &mut Transfer<N, F, H, M, S>,
         adapter: &mut Adapter<N, F, H, M>,
         mut chunk: &[u8],
-    ) -> Result<(), crate::state::StateError> {
+    ) -> Result<(), StateError> {
         loop {
             let room = S - t.part.len();
             let (now, later) = chunk.split_at(room.min(chunk.len()));
@@ -613,8 +652,9 @@ impl<
                 return Ok(());
             }
             if t.part.len() == S {
-                // No valid part is longer than `S` (checked at compile time).
-                return Err(crate::state::StateError::Decode);
+                // No valid part is longer than `S` (checked at compile time),
+                // and the import refuses one that would be.
+                return Err(StateError::Decode);
             }
         }
     }

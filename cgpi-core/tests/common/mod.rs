@@ -101,3 +101,29 @@ pub fn retained_bits<const N: usize, const F: usize, const H: usize, const M: us
         param_bits(&r.optimizer.v),
     )
 }
+
+/// Bitwise CRC-32/ISO-HDLC (zlib's), independent of the `crc` crate.
+pub fn crc32_bitwise(bytes: &[u8]) -> u32 {
+    let mut crc = 0xFFFF_FFFFu32;
+    for &b in bytes {
+        crc ^= u32::from(b);
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xEDB8_8320
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+/// A state blob whose body was edited, with its check (the CRC-32 of every
+/// byte before the last 4, little-endian) written again: a blob that only
+/// the checks of its content can refuse.
+pub fn seal(mut blob: Vec<u8>) -> Vec<u8> {
+    let body = blob.len() - 4;
+    let crc = crc32_bitwise(&blob[..body]).to_le_bytes();
+    blob[body..].copy_from_slice(&crc);
+    blob
+}
