@@ -974,7 +974,10 @@ fn message_tables_and_struct_listings_are_rendered_from_the_types() {
         }),
         shape::listing(&adapter.retained().params),
         format!("counters = {}", shape::of(adapter.counters(), 1)),
-        format!("optimizer = {}", shape::of(&adapter.retained().optimizer, 1)),
+        format!(
+            "optimizer = {}",
+            shape::of(&adapter.retained().optimizer, 1)
+        ),
         format!(
             "pending: {}",
             shape::of(&Some(full_candidates().clone()), 0)
@@ -1009,7 +1012,10 @@ fn message_tables_and_struct_listings_are_rendered_from_the_types() {
         at("`counters = {"),
         at("the check: the CRC-32"),
     ];
-    assert!(order.windows(2).all(|w| w[0] < w[1]), "§7 lists the parts out of order");
+    assert!(
+        order.windows(2).all(|w| w[0] < w[1]),
+        "§7 lists the parts out of order"
+    );
     let entry = cgpi_core::memory::MemoryEntry::<RN, RF>::new(
         &[Candidate::movement(0.0, [0.0; RF], [0.0; 4]); RN],
         0,
@@ -1075,7 +1081,11 @@ fn the_error_table_is_rendered_from_the_types() {
         .into_iter()
         .map(WireError::Link)
         .collect();
-    errors.extend(variants::<HandlerError>().into_iter().map(WireError::Handler));
+    errors.extend(
+        variants::<HandlerError>()
+            .into_iter()
+            .map(WireError::Handler),
+    );
     assert_eq!(errors.len(), ErrorKind::COUNT);
     for (code, e) in errors.iter().enumerate() {
         assert_eq!(e.kind() as usize, code, "{e:?}");
@@ -1114,7 +1124,10 @@ fn every_golden_block_states_its_seq() {
             if l.trim() == "```" {
                 break;
             }
-            bytes.extend(l.split_whitespace().map(|t| u8::from_str_radix(t, 16).unwrap()));
+            bytes.extend(
+                l.split_whitespace()
+                    .map(|t| u8::from_str_radix(t, 16).unwrap()),
+            );
         }
         let raw_frame = cobs_decode(&bytes[..bytes.len() - 1]);
         let payload = &raw_frame[..raw_frame.len() - 4];
@@ -1131,10 +1144,7 @@ fn every_golden_block_states_its_seq() {
                 .to_string()
         };
         // Only the paragraph right before the block counts.
-        let para = before
-            .split_whitespace()
-            .collect::<Vec<_>>()
-            .join(" ");
+        let para = before.split_whitespace().collect::<Vec<_>>().join(" ");
         assert!(
             para.contains(&format!("`seq = {seq}`")),
             "the text before golden block `{name}` must state `seq = {seq}`: {para}"
