@@ -426,6 +426,26 @@ fn the_longest_valid_request_and_the_largest_blob_are_as_stated() {
     must_say(&doc, &format!("carried by one frame: {STATE_CHUNK} bytes"));
 }
 
+/// Item 3: the version history names every version up to this one, and
+/// the sessions and `Info.boot` (which came without a version of their own).
+#[test]
+fn the_version_history_names_every_version_sessions_and_boot() {
+    let doc = doc_text();
+    let start = doc.find("Version history:").expect("a version history");
+    let end = doc.find("## 1.").unwrap();
+    let history = &doc[start..end];
+    for v in 1..=PROTOCOL_VERSION {
+        assert!(history.contains(&format!("**{v}**")), "version {v}");
+    }
+    assert!(!history.contains(&format!("**{}**", PROTOCOL_VERSION + 1)));
+    for name in ["`NoSession`", "`Info.boot`", "`StateError::Checksum`"] {
+        assert!(
+            history.contains(name),
+            "the version history must name {name}"
+        );
+    }
+}
+
 /// `1362` as the document writes it, `1 362`.
 fn thousands(n: usize) -> String {
     let digits = n.to_string();

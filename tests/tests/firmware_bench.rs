@@ -30,13 +30,15 @@ mod budget {
     /// painted stack high-water of the same image after boot and serving
     /// (session, steps, Stats, GetState, PutState, refused input), read
     /// through the QEMU monitor, on both boards. Target (met) 32 768.
-    /// Measured (protocol 3, no `PutState` staging): QEMU board 13 036 +
-    /// 6 620 = 19 656; Nucleo-F446RE (1 KiB receive ring) 14 076 + 6 636 =
-    /// 20 712.
+    /// Measured (protocol 4, state format 3: the import's running CRC-32
+    /// and deferred refusal, +40 B): QEMU board 13 084 + 6 612 = 19 696;
+    /// Nucleo-F446RE (1 KiB receive ring) 14 124 + 6 628 = 20 752. (Protocol
+    /// 3: 13 036 + 6 620 = 19 656 and 14 076 + 6 636 = 20 712.)
     pub const FIRMWARE_RAM: u64 = 32_768;
     /// The reference profile's RAM on the Nucleo-F446RE image, measured the
     /// same way. Target (met) 120 KiB, so that it fits a 128 KiB part.
-    /// Measured: 80 588 + 22 040 = 102 628.
+    /// Measured: 80 636 + 22 136 = 102 772 (protocol 3: 80 588 + 22 040 =
+    /// 102 628).
     pub const REFERENCE_NUCLEO_RAM: u64 = 122_880;
 }
 
