@@ -1,12 +1,13 @@
 //! Bytes off the line into the device service (frame accumulator, CRC,
 //! decode, dispatch): never a panic, every response frame decodes, an
 //! answer to a frame no CRC verified never names a `seq`, and a link or
-//! handler error never changes the adapter.
+//! handler error never changes the adapter (but the refusal of a
+//! `PutState` apply pass, which leaves it `Transfer(Interrupted)`).
 #![no_main]
 
 use cgpi_core::wire::frame::{self, Frame, FrameAccumulator};
 use cgpi_core::wire::*;
-use cgpi_core::{Adapter, Config};
+use cgpi_core::{Adapter, Config, StateError};
 use libfuzzer_sys::fuzz_target;
 
 const N: usize = 8;
@@ -40,8 +41,15 @@ fuzz_target!(|data: &[u8]| {
         if verified == Some(false) {
             assert_eq!(r.seq, None, "unverified bytes named a seq");
         }
-        if let ResponseBody::Error(_) = r.body {
-            assert_eq!(svc.adapter().digest(), before, "an error changed the state");
+        // The one documented exception (PROTOCOL.md §3, §7): a refusal of
+        // an apply pass comes after the parts before the offending one were
+        // written; the device is then `Transfer(Interrupted)`.
+        let apply_refused = WireError::Handler(HandlerError::State(StateError::Changed));
+        match r.body {
+            ResponseBody::Error(e) if e != apply_refused => {
+                assert_eq!(svc.adapter().digest(), before, "an error changed the state");
+            }
+            _ => {}
         }
     }
 });
