@@ -672,7 +672,7 @@ fn evidence_stats(path: PathBuf, samples: cgpi_host::evidence_stats::Samples) ->
     }
     let summary = es::evidence_stats(&steps, samples)
         .map_err(|e| Failure(2, format!("{}: {e}", path.display())))?;
-    print!("{}", summary.toml_snippet(&path.display().to_string()));
+    out!("{}", summary.toml_snippet(&path.display().to_string()))?;
     Ok(())
 }
 

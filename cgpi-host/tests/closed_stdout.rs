@@ -221,6 +221,12 @@ fn no_command_panics_on_a_closed_stdout() {
         ),
         ("inspect", vec!["inspect", &log], "", Expect::Quiet),
         (
+            "evidence-stats",
+            vec!["evidence-stats", &log, "--samples", "all"],
+            "",
+            Expect::Quiet,
+        ),
+        (
             "inspect",
             vec!["inspect", &log, "--json"],
             "",

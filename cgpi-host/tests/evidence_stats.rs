@@ -154,6 +154,7 @@ fn command_on_json_lines_and_on_a_step_log() {
         config: Config::default(),
         initial_state: String::new(),
         writer: String::new(),
+        episode_begun_after_last_step: false,
     };
     let mut jsonl = serde_json::to_string(&header).unwrap() + "\n";
     for (i, s) in steps().iter().enumerate() {
