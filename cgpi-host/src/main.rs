@@ -61,11 +61,14 @@ enum Command {
         search: bool,
         #[arg(long)]
         json: bool,
+        /// World premises to report (and, with --search, fit): oriented (the default) or calibrated.
+        #[arg(long, visible_alias = "premises", default_value = "oriented")]
+        world: Premises,
     },
     /// The grid search that chose CGPI's defaults, on tuning worlds only.
     Tune {
-        /// World premises: calibrated (the default fit), calibrated-v1 (the first fit) or original (before issue 11).
-        #[arg(long, default_value = "calibrated")]
+        /// World premises: oriented (issue 19, Risk as safety; the default), calibrated (issue 11), calibrated-v1 (its first fit) or original (before issue 11).
+        #[arg(long, visible_alias = "premises", default_value = "oriented")]
         world: Premises,
         #[arg(long, default_value_t = 120, value_parser = positive)]
         episodes: usize,
@@ -131,8 +134,8 @@ struct DemoArgs {
     /// Output directory for the step log, summary.json and the SVG plots.
     #[arg(long, default_value = "target/cgpi-demo")]
     out: PathBuf,
-    /// World premises: calibrated (fitted to the published baselines; the default), calibrated-v1 (the first fit) or original (before issue 11).
-    #[arg(long, default_value = "calibrated")]
+    /// World premises: oriented (issue 19, Risk as safety; the default), calibrated (issue 11), calibrated-v1 (its first fit) or original (before issue 11).
+    #[arg(long, visible_alias = "premises", default_value = "oriented")]
     world: Premises,
     /// Strength of the unseen worlds' backbone shift (default: the world's).
     #[arg(long)]
@@ -164,8 +167,8 @@ struct EvalArgs {
     /// CGPI configuration (TOML) instead of the defaults.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// World premises: calibrated (fitted to the published baselines; the default), calibrated-v1 (the first fit) or original (before issue 11).
-    #[arg(long, default_value = "calibrated")]
+    /// World premises: oriented (issue 19, Risk as safety; the default), calibrated (issue 11), calibrated-v1 (its first fit) or original (before issue 11).
+    #[arg(long, visible_alias = "premises", default_value = "oriented")]
     world: Premises,
     /// Run the stream on seen-like worlds (no shift) instead of unseen ones.
     #[arg(long)]
@@ -185,8 +188,8 @@ struct SweepArgs {
     shifts: Vec<f32>,
     #[arg(long, value_delimiter = ',', default_value = "0.15,0.225,0.3,0.6,1.2")]
     noises: Vec<f32>,
-    /// World premises: calibrated (the default fit), calibrated-v1 (the first fit) or original (before issue 11).
-    #[arg(long, default_value = "calibrated")]
+    /// World premises: oriented (issue 19, Risk as safety; the default), calibrated (issue 11), calibrated-v1 (its first fit) or original (before issue 11).
+    #[arg(long, visible_alias = "premises", default_value = "oriented")]
     world: Premises,
     /// Write sweep.svg and sweep.json here.
     #[arg(long)]
@@ -774,6 +777,7 @@ fn main() -> ExitCode {
             r2r_episodes,
             search,
             json,
+            world,
         } => commands::calibrate(&commands::CalibrateOptions {
             mp3d,
             seeds,
@@ -782,6 +786,7 @@ fn main() -> ExitCode {
             r2r_episodes,
             search,
             json,
+            world,
         })
         .map_err(|e| Failure(2, e)),
         Command::Tune {

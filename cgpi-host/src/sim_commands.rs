@@ -383,7 +383,7 @@ pub fn sweep(
                     hypothesis_noise: (2.0 * noise).max(world.hypothesis_noise),
                     ..world
                 },
-                Premises::Calibrated | Premises::CalibratedV1 => {
+                Premises::Oriented | Premises::Calibrated | Premises::CalibratedV1 => {
                     PerceptionParams { shift, ..world }.with_grounded_noise(noise)
                 }
             };
@@ -538,6 +538,9 @@ pub struct CalibrateOptions {
     pub r2r_episodes: usize,
     pub search: bool,
     pub json: bool,
+    /// The premise set reported (and, with `search`, fitted): `oriented`
+    /// or `calibrated` (either fit).
+    pub world: Premises,
 }
 
 fn fmt_ci(c: &Ci95, digits: usize) -> String {
@@ -548,12 +551,22 @@ fn fmt_ci(c: &Ci95, digits: usize) -> String {
     }
 }
 
-/// `cgpi calibrate`: the calibration report (targets, achieved values with
-/// 95% intervals on tuning worlds, the parameters) and, with `--search`, the
-/// search that chose them.
+/// `cgpi calibrate`: the calibration report (targets, the values measured
+/// before the fit, at its start, and after it, with 95% intervals, on
+/// tuning worlds and reported on others; the parameters) and, with
+/// `--search`, the search that chose them.
 pub fn calibrate(o: &CalibrateOptions) -> Result<(), String> {
     use cgpi_sim::calibrate::{
-        measure, search, search_size, Scope, Source, PREDICTED, SEARCH_START, TARGETS,
+        measure, oriented_search_size, search, search_oriented, search_size, Scope, Source,
+        PREDICTED, SEARCH_START, TARGETS,
+    };
+
+    let start = match o.world {
+        Premises::Oriented => PerceptionParams::oriented_start(),
+        Premises::Calibrated | Premises::CalibratedV1 => SEARCH_START,
+        Premises::Original => {
+            return Err("world original has no calibration (it predates issue 11)".into())
+        }
     };
 
     let train = match &o.mp3d {
@@ -580,96 +593,118 @@ pub fn calibrate(o: &CalibrateOptions) -> Result<(), String> {
             shuffle: true,
         });
     }
-    let mut params = PerceptionParams::calibrated();
+    let mut params = o.world.params();
     let mut search_log = Vec::new();
     if o.search {
-        let progress = bar(search_size() as u64, "grid points (at most)");
-        let (p, log) = search(&tuning, &o.seeds, SEARCH_START, &|| progress.inc(1))
-            .map_err(|e| e.to_string())?;
+        let oriented = o.world == Premises::Oriented;
+        let size = if oriented {
+            oriented_search_size()
+        } else {
+            search_size()
+        };
+        let progress = bar(size as u64, "grid points (at most)");
+        let tick = || progress.inc(1);
+        let (p, log) = if oriented {
+            search_oriented(&tuning, &o.seeds, start, &tick)
+        } else {
+            search(&tuning, &o.seeds, start, &tick)
+        }
+        .map_err(|e| e.to_string())?;
         progress.finish_and_clear();
         params = p;
         search_log = log;
     }
-    let mut sections = Vec::new();
-    for s in &tuning {
-        sections.push((
-            "tuning",
-            s.name(),
-            o.seeds.clone(),
-            measure(s, &params, &o.seeds, Scope::ALL).map_err(|e| e.to_string())?,
-        ));
-    }
-    let report_houses = Source::Houses {
-        episodes: o.episodes,
-    };
-    sections.push((
+    let mut sources: Vec<(&str, Source, &[u64])> = tuning
+        .iter()
+        .map(|s| ("tuning", *s, &o.seeds[..]))
+        .collect();
+    sources.push((
         "report",
-        report_houses.name(),
-        o.report_seeds.clone(),
-        measure(&report_houses, &params, &o.report_seeds, Scope::ALL).map_err(|e| e.to_string())?,
+        Source::Houses {
+            episodes: o.episodes,
+        },
+        &o.report_seeds,
     ));
     if let Some(d) = &val_seen {
-        let s = Source::R2r {
-            data: d,
-            limit: usize::MAX,
-            shuffle: false,
-        };
-        sections.push((
+        sources.push((
             "report",
-            s.name(),
-            o.report_seeds.clone(),
-            measure(&s, &params, &o.report_seeds, Scope::ALL).map_err(|e| e.to_string())?,
+            Source::R2r {
+                data: d,
+                limit: usize::MAX,
+                shuffle: false,
+            },
+            &o.report_seeds,
         ));
     }
+    let mut sections = Vec::new();
+    for (role, s, seeds) in &sources {
+        let after = measure(s, &params, seeds, Scope::ALL).map_err(|e| e.to_string())?;
+        let before = measure(s, &start, seeds, Scope::ALL).map_err(|e| e.to_string())?;
+        sections.push((*role, s.name(), seeds.to_vec(), before, after));
+    }
+    let values = |m: &cgpi_sim::calibrate::Measured| {
+        m.values
+            .iter()
+            .map(|(k, v, c)| json!({"key": k, "per_seed": v, "ci95": c}))
+            .collect::<Vec<_>>()
+    };
     if o.json {
         let v = json!({
+            "world": o.world,
+            "start": start,
             "params": params,
             "targets": TARGETS,
             "predicted_published": PREDICTED.iter().map(|p| json!({"key": p.0, "what": p.1, "published": p.2, "source": p.3})).collect::<Vec<_>>(),
-            "sections": sections.iter().map(|(role, name, seeds, m)| json!({"role": role, "source": name, "seeds": seeds, "measured": m.values.iter().map(|(k, v, c)| json!({"key": k, "per_seed": v, "ci95": c})).collect::<Vec<_>>()})).collect::<Vec<_>>(),
+            "sections": sections.iter().map(|(role, name, seeds, before, after)| json!({"role": role, "source": name, "seeds": seeds, "measured_before": values(before), "measured": values(after)})).collect::<Vec<_>>(),
             "search": search_log,
         });
         println!("{v}");
         return Ok(());
     }
     println!(
-        "world premises: calibrated; parameters:\n{}\n",
-        serde_json::to_string_pretty(&params).map_err(|e| e.to_string())?
+        "world premises: {}; parameters (after the fit):\n{}\n\nbefore = at the start of the fit, written down before it:\n{}\n",
+        o.world,
+        serde_json::to_string_pretty(&params).map_err(|e| e.to_string())?,
+        serde_json::to_string_pretty(&start).map_err(|e| e.to_string())?
     );
-    for (role, name, seeds, m) in &sections {
+    let digits = |k: &str| if k.starts_with("cpc") { 3 } else { 1 };
+    let met = |c: Option<&Ci95>, aim: f64, tol: f64| {
+        c.and_then(|c| c.mean)
+            .map_or("n/a", |x| if (x - aim).abs() <= tol { "yes" } else { "no" })
+    };
+    for (role, name, seeds, before, after) in &sections {
         println!("## {role}: {name}, seeds {seeds:?} (mean ± 95% interval over seeds)\n");
-        println!("| target | published | aim | measured | met |\n|---|---|---|---|---|");
+        println!(
+            "| target | published | aim | before | met | after | met |\n|---|---|---|---|---|---|---|"
+        );
         for t in TARGETS {
-            let c = m.get(t.key);
-            let (cell, met) = match c {
-                Some(c) => (
-                    fmt_ci(c, if t.key.starts_with("cpc") { 3 } else { 1 }),
-                    c.mean.map_or("n/a", |x| {
-                        if (x - t.aim).abs() <= t.tolerance {
-                            "yes"
-                        } else {
-                            "no"
-                        }
-                    }),
-                ),
-                None => ("n/a".into(), "n/a"),
+            let cell = |m: &cgpi_sim::calibrate::Measured| {
+                m.get(t.key)
+                    .map_or("n/a".into(), |c| fmt_ci(c, digits(t.key)))
             };
             println!(
-                "| {} | {} ({}) | {} ± {} | {} | {} |",
-                t.what, t.published, t.source, t.aim, t.tolerance, cell, met
+                "| {} | {} ({}) | {} ± {} | {} | {} | {} | {} |",
+                t.what,
+                t.published,
+                t.source,
+                t.aim,
+                t.tolerance,
+                cell(before),
+                met(before.get(t.key), t.aim, t.tolerance),
+                cell(after),
+                met(after.get(t.key), t.aim, t.tolerance)
             );
         }
-        println!("\n| prediction (not fitted) | published | measured |\n|---|---|---|");
+        println!("\n| prediction (not fitted) | published | before | after |\n|---|---|---|---|");
         for (k, what, published, src) in PREDICTED {
-            let cell = m.get(k).map_or("n/a".into(), |c| {
-                fmt_ci(c, if k.starts_with("cpc") { 3 } else { 1 })
-            });
-            println!("| {what} | {published} ({src}) | {cell} |");
-        }
-        for k in ["wur_absolute_hypothesis", "wur_grounded_evidence"] {
-            if let Some(c) = m.get(k) {
-                println!("| {k} (%) | | {} |", fmt_ci(c, 1));
-            }
+            let cell = |m: &cgpi_sim::calibrate::Measured| {
+                m.get(k).map_or("n/a".into(), |c| fmt_ci(c, digits(k)))
+            };
+            println!(
+                "| {what} | {published} ({src}) | {} | {} |",
+                cell(before),
+                cell(after)
+            );
         }
         println!();
     }

@@ -62,6 +62,7 @@ pub const SEARCH_START: PerceptionParams = PerceptionParams {
     hypothesis_share: 1.0,
     misread: 0.1,
     unseen_misread: 0.05,
+    unseen_level: 0.0,
 };
 
 /// Seeds of the generated tuning houses and of the R2R-train samples.
@@ -82,8 +83,9 @@ pub struct Target {
     pub source: &'static str,
 }
 
-/// The targets of issue 11.
-pub const TARGETS: [Target; 8] = [
+/// The targets: issue 11's eight, then issue 19's two on the absolute
+/// signals' sign (their wrong-update rate).
+pub const TARGETS: [Target; 10] = [
     Target {
         key: "frozen_seen_sr",
         what: "frozen SR, seen-like worlds (%)",
@@ -148,7 +150,26 @@ pub const TARGETS: [Target; 8] = [
         tolerance: 0.05,
         source: "paper Table tab:core_ablation, REVERIE Val Unseen, DUET",
     },
+    Target {
+        key: "wur_absolute_hypothesis",
+        what: "WUR of the absolute hypothesis (unseen, %)",
+        published: 31.2,
+        aim: 31.2,
+        tolerance: 5.0,
+        source: "paper Table tab:core_ablation, REVERIE Val Unseen, DUET",
+    },
+    Target {
+        key: "wur_grounded_evidence",
+        what: "WUR of the grounded evidence (unseen, %)",
+        published: 24.4,
+        aim: 24.4,
+        tolerance: 5.0,
+        source: "paper Table tab:core_ablation, REVERIE Val Unseen, DUET",
+    },
 ];
+
+/// The targets of issue 11 (the ones `calibrated` was fitted to).
+pub const ISSUE_11_TARGETS: usize = 8;
 
 /// Published figures of the signals and of CGPI that are *not* fitted:
 /// the simulator's values are predictions.
@@ -468,12 +489,24 @@ pub const GRID_GROUNDED_NOISE: [f32; 11] =
 pub const GRID_HYPOTHESIS_NOISE: [f32; 5] = [0.2, 0.4, 0.7, 1.0, 1.5];
 pub const GRID_HYPOTHESIS_SHARE: [f32; 5] = [0.0, 0.25, 0.5, 0.75, 1.0];
 
+/// Stage E of the oriented search: `unseen_level` (premise 8 of `oriented`).
+pub const GRID_UNSEEN_LEVEL: [f32; 10] = [0.0, 0.3, 0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0];
+
 /// Most rounds of the alternating evidence stages C and D.
 pub const EVIDENCE_ROUNDS: usize = 3;
 
 /// The targets both evidence stages score: one joint loss, so that each
 /// stage can only lower it (coordinate descent) and the rounds settle.
 pub const EVIDENCE_KEYS: [&str; 2] = ["cpc_grounded_evidence", "cpc_absolute_hypothesis"];
+
+/// The targets the oriented evidence stages score (one joint loss): both
+/// absolute signals' CPC and WUR.
+pub const ORIENTED_EVIDENCE_KEYS: [&str; 4] = [
+    "cpc_grounded_evidence",
+    "cpc_absolute_hypothesis",
+    "wur_grounded_evidence",
+    "wur_absolute_hypothesis",
+];
 
 /// Most grid points [`search`] evaluates (fewer when the evidence stages
 /// settle before [`EVIDENCE_ROUNDS`]).
@@ -484,6 +517,99 @@ pub fn search_size() -> usize {
         + EVIDENCE_ROUNDS
             * (GRID_GROUNDED_NOISE.len()
                 + GRID_HYPOTHESIS_NOISE.len() * GRID_HYPOTHESIS_SHARE.len())
+}
+
+/// Most grid points [`search_oriented`] evaluates.
+pub fn oriented_search_size() -> usize {
+    EVIDENCE_ROUNDS
+        * (GRID_GROUNDED_NOISE.len()
+            + GRID_HYPOTHESIS_NOISE.len() * GRID_HYPOTHESIS_SHARE.len()
+            + GRID_UNSEEN_LEVEL.len())
+}
+
+/// The search of the oriented premises (issue 19) from `start`
+/// ([`PerceptionParams::oriented_start`]): the evidence stages only.
+///
+/// The backbone stages A, T and B are not rerun: under `oriented` the
+/// frozen backbone and Tent never read the evidence and draw the same
+/// random numbers as under `calibrated` (premises 0–5 unchanged), so their
+/// runs, and stages A, T and B, are bit for bit those of the calibrated
+/// search (a test checks the frozen runs). The evidence stages alternate,
+/// up to [`EVIDENCE_ROUNDS`] rounds, until a round leaves the parameters
+/// where it found them: C `grounded_noise` (= `nuisance`), D
+/// `hypothesis_noise` x `hypothesis_share`, E `unseen_level`, each scored by
+/// the one joint loss [`ORIENTED_EVIDENCE_KEYS`].
+pub fn search_oriented(
+    sources: &[Source],
+    seeds: &[u64],
+    start: PerceptionParams,
+    progress: &dyn Fn(),
+) -> Result<(PerceptionParams, Vec<SearchPoint>), EmptySuite> {
+    let mut log = Vec::new();
+    let absolute = Scope {
+        frozen: false,
+        tent: false,
+        absolute: true,
+        predictions: false,
+    };
+    let keys = &ORIENTED_EVIDENCE_KEYS;
+    let mut p = start;
+    for round in 1..=EVIDENCE_ROUNDS {
+        let before = p;
+        p = best_of(
+            "C: grounded_noise (= nuisance) -> both absolute signals' CPC and WUR",
+            round,
+            sources,
+            seeds,
+            GRID_GROUNDED_NOISE
+                .iter()
+                .map(|&x| p.with_grounded_noise(x))
+                .collect(),
+            absolute,
+            keys,
+            &mut log,
+            progress,
+        )?;
+        let mut grid = Vec::new();
+        for &hypothesis_noise in &GRID_HYPOTHESIS_NOISE {
+            for &hypothesis_share in &GRID_HYPOTHESIS_SHARE {
+                grid.push(PerceptionParams {
+                    hypothesis_noise,
+                    hypothesis_share,
+                    ..p
+                });
+            }
+        }
+        p = best_of(
+            "D: hypothesis_noise, hypothesis_share -> both absolute signals' CPC and WUR",
+            round,
+            sources,
+            seeds,
+            grid,
+            absolute,
+            keys,
+            &mut log,
+            progress,
+        )?;
+        p = best_of(
+            "E: unseen_level -> both absolute signals' CPC and WUR",
+            round,
+            sources,
+            seeds,
+            GRID_UNSEEN_LEVEL
+                .iter()
+                .map(|&unseen_level| PerceptionParams { unseen_level, ..p })
+                .collect(),
+            absolute,
+            keys,
+            &mut log,
+            progress,
+        )?;
+        if p == before {
+            break;
+        }
+    }
+    Ok((p, log))
 }
 
 /// The staged grid search from `start` (the calibrated premises; its other
