@@ -43,6 +43,8 @@ enum Command {
     Eval(EvalArgs),
     /// SR gain of CGPI over the frozen backbone against shift strength and evidence noise.
     Sweep(SweepArgs),
+    /// When CGPI helps: its CPC, WUR and SR/SPL gain against the hypothesis's share of the belief error and the common-mode level.
+    Map(MapArgs),
     /// Calibration report of the simulated world (issue 11): targets, achieved values, parameters.
     Calibrate {
         /// The shared Matterport3D directory (connectivity/, R2R_train.json, R2R_val_seen.json).
@@ -194,6 +196,26 @@ struct SweepArgs {
     /// Write sweep.svg and sweep.json here.
     #[arg(long)]
     out: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct MapArgs {
+    #[arg(long, default_value_t = 150, value_parser = positive)]
+    episodes: usize,
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+    seeds: Vec<u64>,
+    /// Shares of the backbone's belief error the pre-action hypothesis inherits.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.25,0.5,0.75,1")]
+    shares: Vec<f32>,
+    /// Sizes of the common-mode level (nuisance) the movement reference cancels.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.25,0.5,0.7,1,1.5")]
+    levels: Vec<f32>,
+    /// World premises: oriented (the default) or calibrated (either fit).
+    #[arg(long, visible_alias = "premises", default_value = "oriented")]
+    world: Premises,
+    /// Write map.svg and map.json here.
+    #[arg(long, default_value = "target/cgpi-map")]
+    out: PathBuf,
 }
 
 /// The QEMU machines the firmware runs on (`cgpi_host::qemu::Board`).
@@ -768,6 +790,15 @@ fn main() -> ExitCode {
             a.world.params(),
             a.out.as_deref(),
         )
+        .map_err(|e| Failure(2, e)),
+        Command::Map(a) => commands::map(&commands::MapOptions {
+            episodes: a.episodes,
+            seeds: a.seeds,
+            shares: a.shares,
+            levels: a.levels,
+            world: a.world.params(),
+            out: a.out,
+        })
         .map_err(|e| Failure(2, e)),
         Command::Calibrate {
             mp3d,

@@ -710,3 +710,301 @@ pub fn calibrate(o: &CalibrateOptions) -> Result<(), String> {
     }
     Ok(())
 }
+
+/// What `cgpi map` sweeps.
+pub struct MapOptions {
+    pub episodes: usize,
+    pub seeds: Vec<u64>,
+    /// Shares of the backbone's belief error the pre-action hypothesis inherits.
+    pub shares: Vec<f32>,
+    /// Sizes (standard deviation of each part, episode and step) of the
+    /// common-mode level the movement reference cancels.
+    pub levels: Vec<f32>,
+    /// The world around which the map is drawn (its other parameters stay).
+    pub world: PerceptionParams,
+    pub out: PathBuf,
+}
+
+/// The published CPC/WUR (%) of CGPI's and the relative hypothesis's
+/// signals, and the tolerances (those of the absolute signals' targets)
+/// in which a map cell counts as matching them.
+const PAPER_CGPI: (f64, f64) = (0.572, 15.4);
+const PAPER_RELATIVE: (f64, f64) = (0.463, 22.1);
+const MATCH_TOLERANCE: (f64, f64) = (0.05, 5.0);
+
+/// One cell of the map: means over seeds.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+struct MapCell {
+    hypothesis_share: f32,
+    nuisance: f32,
+    cgpi_cpc: Ci95,
+    cgpi_wur_percent: Ci95,
+    sr_gain_points: Ci95,
+    spl_gain_points: Ci95,
+    relative_cpc: Ci95,
+    relative_wur_percent: Ci95,
+}
+
+/// `cgpi map`: when CGPI helps. Over a grid of the hypothesis's share of
+/// the backbone's belief error and of the common-mode level's size, CGPI's
+/// CPC and WUR, its SR and SPL gain over the frozen backbone, and the
+/// relative hypothesis's CPC and WUR, on unseen generated houses; marks the
+/// world's own cell and the cells nearest to the paper's CGPI and
+/// relative-hypothesis CPC/WUR. Writes `map.svg` and `map.json` to `out`.
+pub fn map(o: &MapOptions) -> Result<(), String> {
+    let cells_n = o.shares.len() * o.levels.len();
+    let progress = bar((o.seeds.len() * (1 + 2 * cells_n)) as u64, "runs");
+    let frozen_spec = MethodSpec {
+        name: "frozen".into(),
+        method: Method::Frozen,
+    };
+    // The frozen backbone never reads the evidence: one run per seed.
+    let mut frozen = Vec::new();
+    for &seed in &o.seeds {
+        let (suite, opts, _) = builtin_setup(seed, o.episodes, o.world, Config::default(), 0);
+        suite.check_not_empty().map_err(|e| e.to_string())?;
+        let rec = run(&suite.worlds, &suite.stream, &frozen_spec, &opts);
+        frozen.push(score(&suite, seed, &rec).map_err(|e| e.to_string())?.nav);
+        progress.inc(1);
+    }
+    let mut cells = Vec::new();
+    for &nuisance in &o.levels {
+        for &hypothesis_share in &o.shares {
+            let p = PerceptionParams {
+                hypothesis_share,
+                nuisance,
+                ..o.world
+            };
+            let (mut cpc, mut wur, mut dsr, mut dspl, mut rcpc, mut rwur) =
+                (vec![], vec![], vec![], vec![], vec![], vec![]);
+            for (i, &seed) in o.seeds.iter().enumerate() {
+                let (suite, opts, cfg) = builtin_setup(seed, o.episodes, p, Config::default(), 0);
+                let by_name = |name: &str| {
+                    all_methods(cfg)
+                        .into_iter()
+                        .find(|m| m.name == name)
+                        .ok_or_else(|| format!("no method {name}"))
+                };
+                let c = score(
+                    &suite,
+                    seed,
+                    &run(&suite.worlds, &suite.stream, &by_name("cgpi")?, &opts),
+                )
+                .map_err(|e| e.to_string())?;
+                progress.inc(1);
+                let r = score(
+                    &suite,
+                    seed,
+                    &run(
+                        &suite.worlds,
+                        &suite.stream,
+                        &by_name("signal-relative-hypothesis")?,
+                        &opts,
+                    ),
+                )
+                .map_err(|e| e.to_string())?;
+                progress.inc(1);
+                cpc.extend(c.cpc);
+                wur.extend(c.wur.map(|w| 100.0 * w));
+                dsr.push(100.0 * (c.nav.sr - frozen[i].sr));
+                dspl.push(100.0 * (c.nav.spl - frozen[i].spl));
+                rcpc.extend(r.cpc);
+                rwur.extend(r.wur.map(|w| 100.0 * w));
+            }
+            cells.push(MapCell {
+                hypothesis_share,
+                nuisance,
+                cgpi_cpc: Ci95::of(&cpc),
+                cgpi_wur_percent: Ci95::of(&wur),
+                sr_gain_points: Ci95::of(&dsr),
+                spl_gain_points: Ci95::of(&dspl),
+                relative_cpc: Ci95::of(&rcpc),
+                relative_wur_percent: Ci95::of(&rwur),
+            });
+        }
+    }
+    progress.finish_and_clear();
+    let nx = o.shares.len();
+    let at = |i: usize| (i / nx, i % nx);
+    // The cell nearest (in tolerance units) to a published CPC/WUR pair.
+    let nearest = |pick: &dyn Fn(&MapCell) -> (Ci95, Ci95), target: (f64, f64)| {
+        cells
+            .iter()
+            .enumerate()
+            .filter_map(|(i, c)| {
+                let (cpc, wur) = pick(c);
+                let d = ((cpc.mean? - target.0) / MATCH_TOLERANCE.0).powi(2)
+                    + ((wur.mean? - target.1) / MATCH_TOLERANCE.1).powi(2);
+                Some((i, d.sqrt()))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    };
+    let near_cgpi = nearest(&|c| (c.cgpi_cpc, c.cgpi_wur_percent), PAPER_CGPI);
+    let near_rel = nearest(
+        &|c| (c.relative_cpc, c.relative_wur_percent),
+        PAPER_RELATIVE,
+    );
+    let own = cells.iter().position(|c| {
+        (c.hypothesis_share - o.world.hypothesis_share).abs() < 1e-6
+            && (c.nuisance - o.world.nuisance).abs() < 1e-6
+    });
+    let mut marks = Vec::new();
+    if let Some(i) = own {
+        marks.push((at(i).0, at(i).1, "fit".to_string()));
+    }
+    if let Some((i, _)) = near_cgpi {
+        marks.push((at(i).0, at(i).1, "C".to_string()));
+    }
+    if let Some((i, _)) = near_rel {
+        marks.push((at(i).0, at(i).1, "R".to_string()));
+    }
+    // Marks in one cell share one label.
+    let mut merged: Vec<(usize, usize, String)> = Vec::new();
+    for (r, c, l) in marks {
+        match merged.iter_mut().find(|m| m.0 == r && m.1 == c) {
+            Some(m) => m.2 = format!("{} {l}", m.2),
+            None => merged.push((r, c, l)),
+        }
+    }
+
+    let grid = |f: &dyn Fn(&MapCell) -> Ci95| -> Vec<Vec<f64>> {
+        cells
+            .chunks(nx.max(1))
+            .map(|row| row.iter().map(|c| f(c).mean.unwrap_or(f64::NAN)).collect())
+            .collect()
+    };
+    let table = |title: &str, f: &dyn Fn(&MapCell) -> Ci95, digits: usize| {
+        let mut t = format!("{title}\n\n| common-mode level \\ hypothesis share |");
+        for s in &o.shares {
+            t += &format!(" {s} |");
+        }
+        t += &format!("\n|---|{}\n", "---|".repeat(nx));
+        for (ri, row) in cells.chunks(nx.max(1)).enumerate() {
+            t += &format!("| {} |", o.levels[ri]);
+            for c in row {
+                let ci = f(c);
+                t += &match (ci.mean, ci.half_width) {
+                    (Some(m), Some(h)) => format!(" {m:+.digits$} ± {h:.digits$} |"),
+                    (Some(m), None) => format!(" {m:+.digits$} |"),
+                    _ => " n/a |".into(),
+                };
+            }
+            t += "\n";
+        }
+        t
+    };
+    type Pick = fn(&MapCell) -> Ci95;
+    let panels: [(&str, &str, Pick, usize, bool); 6] = [
+        ("CGPI CPC", "CPC of CGPI's signal", |c| c.cgpi_cpc, 3, false),
+        (
+            "CGPI WUR %",
+            "WUR of CGPI's signal (%)",
+            |c| c.cgpi_wur_percent,
+            1,
+            false,
+        ),
+        (
+            "SR gain (points)",
+            "SR(CGPI) - SR(frozen), points",
+            |c| c.sr_gain_points,
+            1,
+            true,
+        ),
+        (
+            "SPL gain (points)",
+            "SPL(CGPI) - SPL(frozen), points",
+            |c| c.spl_gain_points,
+            1,
+            true,
+        ),
+        (
+            "relative hypothesis CPC",
+            "CPC of the relative hypothesis",
+            |c| c.relative_cpc,
+            3,
+            false,
+        ),
+        (
+            "relative hypothesis WUR %",
+            "WUR of the relative hypothesis (%)",
+            |c| c.relative_wur_percent,
+            1,
+            false,
+        ),
+    ];
+    println!(
+        "cgpi map: world {}, unseen generated houses, {} episodes x seeds {:?}; mean ± 95% interval over seeds\n\
+         rows: common-mode level (nuisance, sd of each of its episode and step parts); columns: share of the backbone's belief error in the pre-action hypothesis\n",
+        o.world.premises, o.episodes, o.seeds
+    );
+    for (_, what, f, digits, _) in &panels {
+        println!("{}", table(what, f, *digits));
+    }
+    let describe = |name: &str, near: Option<(usize, f64)>, target: (f64, f64)| {
+        match near {
+        Some((i, d)) => format!(
+            "{name} (paper CPC {} / WUR {} %): nearest cell share {} x level {} at {d:.1} tolerance units ({}; tolerance ± {} CPC, ± {} WUR points)",
+            target.0,
+            target.1,
+            cells[i].hypothesis_share,
+            cells[i].nuisance,
+            if d <= std::f64::consts::SQRT_2 { "within" } else { "outside" },
+            MATCH_TOLERANCE.0,
+            MATCH_TOLERANCE.1
+        ),
+        None => format!("{name}: no cell with a CPC and a WUR"),
+    }
+    };
+    let notes = vec![
+        format!(
+            "fit: the world's own cell (share {}, level {}).",
+            o.world.hypothesis_share, o.world.nuisance
+        ),
+        format!("C: {}", describe("CGPI", near_cgpi, PAPER_CGPI)),
+        format!(
+            "R: {}",
+            describe("relative hypothesis", near_rel, PAPER_RELATIVE)
+        ),
+    ];
+    for n in &notes {
+        println!("{n}");
+    }
+    let figure = cgpi_sim::plot::Heatmaps {
+        title: format!(
+            "When CGPI helps ({} world, unseen houses, seeds {:?})",
+            o.world.premises, o.seeds
+        ),
+        x_label: "share of the backbone's belief error in the hypothesis".into(),
+        y_label: "common-mode level (sd)".into(),
+        columns: o.shares.iter().map(|s| s.to_string()).collect(),
+        rows: o.levels.iter().map(|s| s.to_string()).collect(),
+        panels: panels
+            .iter()
+            .map(|(title, _, f, digits, diverging)| cgpi_sim::plot::Heatmap {
+                title: (*title).into(),
+                values: grid(f),
+                digits: *digits,
+                diverging: *diverging,
+                marks: merged.clone(),
+            })
+            .collect(),
+        per_line: 3,
+        notes,
+    };
+    std::fs::create_dir_all(&o.out).map_err(|e| format!("{}: {e}", o.out.display()))?;
+    std::fs::write(o.out.join("map.svg"), figure.to_svg(1200, 780)).map_err(|e| e.to_string())?;
+    let v = json!({
+        "world": o.world, "episodes": o.episodes, "seeds": o.seeds,
+        "paper": {"cgpi": {"cpc": PAPER_CGPI.0, "wur_percent": PAPER_CGPI.1}, "relative_hypothesis": {"cpc": PAPER_RELATIVE.0, "wur_percent": PAPER_RELATIVE.1}},
+        "nearest_cgpi": near_cgpi.map(|(i, d)| json!({"cell": cells[i], "distance": d})),
+        "nearest_relative": near_rel.map(|(i, d)| json!({"cell": cells[i], "distance": d})),
+        "cells": cells,
+    });
+    std::fs::write(
+        o.out.join("map.json"),
+        serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
+    println!("wrote {}/map.svg and map.json", o.out.display());
+    Ok(())
+}

@@ -395,9 +395,21 @@ impl PerceptionParams {
         }
     }
 
-    /// The oriented premises (issue 19) with their fitted parameters.
+    /// The oriented premises (issue 19) with the parameters `cgpi calibrate
+    /// --mp3d ../shared/data/mp3d --search` chose on tuning worlds from
+    /// [`PerceptionParams::oriented_start`] ([`crate::calibrate::search_oriented`];
+    /// the evidence stages settled in round 3, loss 3.97). The backbone's
+    /// parameters are the calibrated set's; the hypothesis share ended at
+    /// its grid's edge, 0.
     pub const fn oriented() -> Self {
-        PerceptionParams::oriented_start()
+        PerceptionParams {
+            grounded_noise: 0.7,
+            nuisance: 0.7,
+            hypothesis_noise: 1.5,
+            hypothesis_share: 0.0,
+            unseen_level: 0.55,
+            ..PerceptionParams::oriented_start()
+        }
     }
 
     /// These parameters with the grounded noise (and the common-mode

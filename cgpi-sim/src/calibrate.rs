@@ -489,8 +489,17 @@ pub const GRID_GROUNDED_NOISE: [f32; 11] =
 pub const GRID_HYPOTHESIS_NOISE: [f32; 5] = [0.2, 0.4, 0.7, 1.0, 1.5];
 pub const GRID_HYPOTHESIS_SHARE: [f32; 5] = [0.0, 0.25, 0.5, 0.75, 1.0];
 
+/// The grids of the oriented search ([`search_oriented`]). Its first run on
+/// the calibrated set's evidence grids ended at two of their edges
+/// (hypothesis noise 1.5, share 0; grounded noise 0.7, unseen level 0.6,
+/// loss 4.02 with the houses' grounded CPC 0.340 and absolute-hypothesis
+/// CPC 0.249 just outside their bands): these extend the hypothesis noise
+/// beyond 1.5 and refine around the rest.
+pub const GRID_O_GROUNDED_NOISE: [f32; 7] = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0];
+pub const GRID_O_HYPOTHESIS_NOISE: [f32; 6] = [0.7, 1.0, 1.5, 2.0, 2.5, 3.0];
+pub const GRID_O_HYPOTHESIS_SHARE: [f32; 5] = [0.0, 0.25, 0.5, 0.75, 1.0];
 /// Stage E of the oriented search: `unseen_level` (premise 8 of `oriented`).
-pub const GRID_UNSEEN_LEVEL: [f32; 10] = [0.0, 0.3, 0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0];
+pub const GRID_UNSEEN_LEVEL: [f32; 9] = [0.0, 0.3, 0.5, 0.55, 0.6, 0.65, 0.7, 0.8, 1.0];
 
 /// Most rounds of the alternating evidence stages C and D.
 pub const EVIDENCE_ROUNDS: usize = 3;
@@ -522,8 +531,8 @@ pub fn search_size() -> usize {
 /// Most grid points [`search_oriented`] evaluates.
 pub fn oriented_search_size() -> usize {
     EVIDENCE_ROUNDS
-        * (GRID_GROUNDED_NOISE.len()
-            + GRID_HYPOTHESIS_NOISE.len() * GRID_HYPOTHESIS_SHARE.len()
+        * (GRID_O_GROUNDED_NOISE.len()
+            + GRID_O_HYPOTHESIS_NOISE.len() * GRID_O_HYPOTHESIS_SHARE.len()
             + GRID_UNSEEN_LEVEL.len())
 }
 
@@ -561,7 +570,7 @@ pub fn search_oriented(
             round,
             sources,
             seeds,
-            GRID_GROUNDED_NOISE
+            GRID_O_GROUNDED_NOISE
                 .iter()
                 .map(|&x| p.with_grounded_noise(x))
                 .collect(),
@@ -571,8 +580,8 @@ pub fn search_oriented(
             progress,
         )?;
         let mut grid = Vec::new();
-        for &hypothesis_noise in &GRID_HYPOTHESIS_NOISE {
-            for &hypothesis_share in &GRID_HYPOTHESIS_SHARE {
+        for &hypothesis_noise in &GRID_O_HYPOTHESIS_NOISE {
+            for &hypothesis_share in &GRID_O_HYPOTHESIS_SHARE {
                 grid.push(PerceptionParams {
                     hypothesis_noise,
                     hypothesis_share,

@@ -473,7 +473,22 @@ fn cell(c: &Ci95, scale: f64, digits: usize) -> String {
     }
 }
 
-/// The navigation table and the diagnostics table, as Markdown.
+/// The paper's published CPC and WUR (a fraction) of a method's proposal
+/// signal (`cgpi-paper.tex`, Table `tab:core_ablation`: REVERIE Val Unseen,
+/// DUET), for the methods the table reports.
+pub fn published_signal(method: &str) -> Option<(f64, f64)> {
+    match method {
+        "signal-absolute-hypothesis" => Some((0.297, 0.312)),
+        "signal-grounded-evidence" => Some((0.414, 0.244)),
+        "signal-relative-hypothesis" => Some((0.463, 0.221)),
+        "cgpi" => Some((0.572, 0.154)),
+        _ => None,
+    }
+}
+
+/// The navigation table and the diagnostics table, as Markdown. The
+/// diagnostics table prints the paper's CPC and WUR ([`published_signal`])
+/// beside the measured ones.
 pub fn render_tables(rows: &[MethodRow]) -> String {
     let mut s = String::new();
     s += "| method | SR % | SPL % | OSR % | NE m | TL m |\n|---|---|---|---|---|---|\n";
@@ -488,13 +503,16 @@ pub fn render_tables(rows: &[MethodRow]) -> String {
             cell(&r.tl, 1.0, 2)
         );
     }
-    s += "\n| method | CPC | WUR % | PD | RR % | AIR % | AIG m | RP % |\n|---|---|---|---|---|---|---|---|\n";
+    s += "\n| method | CPC | CPC paper | WUR % | WUR % paper | PD | RR % | AIR % | AIG m | RP % |\n|---|---|---|---|---|---|---|---|---|---|\n";
     for r in rows.iter().filter(|r| r.pd.mean.is_some()) {
+        let paper = published_signal(&r.method);
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             r.method,
             cell(&r.cpc, 1.0, 3),
+            paper.map_or("—".into(), |p| format!("{:.3}", p.0)),
             cell(&r.wur, 100.0, 1),
+            paper.map_or("—".into(), |p| format!("{:.1}", 100.0 * p.1)),
             cell(&r.pd, 1.0, 3),
             cell(&r.rr, 100.0, 1),
             cell(&r.air, 100.0, 1),
@@ -502,5 +520,6 @@ pub fn render_tables(rows: &[MethodRow]) -> String {
             cell(&r.rp, 100.0, 1)
         );
     }
+    s += "\n(paper: CPC and WUR published in Table tab:core_ablation, REVERIE Val Unseen, DUET)\n";
     s
 }

@@ -1,8 +1,10 @@
 //! SVG charts for the reports a person would rather look at than read, drawn
 //! with `plotters` (SVG backend): a [`LineChart`] of named series (e.g. the
 //! running success rate over the episode stream, one series per method, or a
-//! step log's credit over steps) and a [`ScatterPlot`] with optional colour
-//! by category (e.g. credit against true progress).
+//! step log's credit over steps), a [`ScatterPlot`] with optional colour
+//! by category (e.g. credit against true progress), and [`Heatmaps`]: panels
+//! of coloured grid cells with their values written in (e.g. the map of when
+//! CGPI helps, `cgpi map`).
 //!
 //! Owns: axis ranges, colours, legends and the cleaning of texts. Must not
 //! touch: the data; it only draws. Both `cgpi demo/eval/sweep` and
@@ -164,6 +166,179 @@ impl ScatterPlot {
             }
             Ok(())
         })
+    }
+}
+
+/// One panel of [`Heatmaps`]: a value per (row, column) cell of a grid,
+/// drawn as a coloured cell with the value written in (a NaN cell is grey,
+/// "n/a").
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Heatmap {
+    pub title: String,
+    /// Values by row (bottom row first), then column; every row as long as
+    /// `columns`.
+    pub values: Vec<Vec<f64>>,
+    /// Decimals of the written values.
+    pub digits: usize,
+    /// Colour around zero (blue below, orange above) instead of from the
+    /// smallest value (white) to the largest (blue).
+    pub diverging: bool,
+    /// Cells outlined and labelled: `(row, column, label)`.
+    pub marks: Vec<(usize, usize, String)>,
+}
+
+/// Heatmap panels over one grid: the same columns (x) and rows (y) in every
+/// panel, side by side, under one title and with an optional note below.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Heatmaps {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    /// Column names, left to right.
+    pub columns: Vec<String>,
+    /// Row names, bottom to top.
+    pub rows: Vec<String>,
+    pub panels: Vec<Heatmap>,
+    /// Panels per line of the figure (at least 1).
+    pub per_line: usize,
+    /// Lines of text under the panels (e.g. what the marks mean).
+    pub notes: Vec<String>,
+}
+
+impl Heatmaps {
+    /// The figure as an SVG document of `width` x `height` pixels.
+    pub fn to_svg(&self, width: u32, height: u32) -> String {
+        use plotters::coord::ranged1d::SegmentValue;
+        use plotters::style::text_anchor::{HPos, Pos, VPos};
+        let size = (width.max(160), height.max(120));
+        let (nx, ny) = (self.columns.len().max(1), self.rows.len().max(1));
+        let per_line = self.per_line.max(1);
+        let lines = self.panels.len().div_ceil(per_line).max(1);
+        let mut svg = String::new();
+        {
+            let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+            let _ = (|| -> DrawResult {
+                root.fill(&WHITE)?;
+                let root = root.titled(&clean(&self.title), ("sans-serif", 18))?;
+                let note_px = 18 * self.notes.len() as u32 + 6;
+                let (body, foot) =
+                    root.split_vertically(root.dim_in_pixel().1.saturating_sub(note_px));
+                for (i, line) in self.notes.iter().enumerate() {
+                    foot.draw(&Text::new(
+                        clean(line),
+                        (10, 4 + 18 * i as i32),
+                        ("sans-serif", 13),
+                    ))?;
+                }
+                let areas = body.split_evenly((lines, per_line));
+                let centre = Pos::new(HPos::Center, VPos::Center);
+                for (panel, area) in self.panels.iter().zip(areas) {
+                    let finite: Vec<f64> = panel
+                        .values
+                        .iter()
+                        .flatten()
+                        .copied()
+                        .filter(|v| v.is_finite())
+                        .collect();
+                    let lo = finite.iter().copied().fold(f64::INFINITY, f64::min);
+                    let hi = finite.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    let big = lo.abs().max(hi.abs()).max(1e-12);
+                    let fill = |v: f64| -> RGBColor {
+                        if !v.is_finite() {
+                            return RGBColor(200, 200, 200);
+                        }
+                        let mix = |c: (u8, u8, u8), t: f64| {
+                            let t = t.clamp(0.0, 1.0);
+                            let m = |a: u8| (255.0 - t * (255.0 - f64::from(a))).round() as u8;
+                            RGBColor(m(c.0), m(c.1), m(c.2))
+                        };
+                        if panel.diverging {
+                            if v < 0.0 {
+                                mix((0, 114, 178), -v / big)
+                            } else {
+                                mix((213, 94, 0), v / big)
+                            }
+                        } else if hi > lo {
+                            mix((0, 114, 178), (v - lo) / (hi - lo))
+                        } else {
+                            mix((0, 114, 178), 0.5)
+                        }
+                    };
+                    let cols = self.columns.clone();
+                    let rows = self.rows.clone();
+                    let mut chart = ChartBuilder::on(&area)
+                        .caption(clean(&panel.title), ("sans-serif", 15))
+                        .margin(8)
+                        .x_label_area_size(40)
+                        .y_label_area_size(56)
+                        // A segmented range `a..b` has a segment for each of a..=b.
+                        .build_cartesian_2d(
+                            (0..nx as i32 - 1).into_segmented(),
+                            (0..ny as i32 - 1).into_segmented(),
+                        )?;
+                    let name = |names: &[String], v: &SegmentValue<i32>| match v {
+                        SegmentValue::CenterOf(i) => {
+                            names.get(*i as usize).map(|s| clean(s)).unwrap_or_default()
+                        }
+                        _ => String::new(),
+                    };
+                    chart
+                        .configure_mesh()
+                        .disable_mesh()
+                        .x_labels(nx)
+                        .y_labels(ny)
+                        .x_label_formatter(&|v| name(&cols, v))
+                        .y_label_formatter(&|v| name(&rows, v))
+                        .x_desc(clean(&self.x_label))
+                        .y_desc(clean(&self.y_label))
+                        .draw()?;
+                    let at = |c: usize, r: usize| {
+                        (SegmentValue::Exact(c as i32), SegmentValue::Exact(r as i32))
+                    };
+                    for (r, row) in panel.values.iter().enumerate().take(ny) {
+                        for (c, &v) in row.iter().enumerate().take(nx) {
+                            chart.draw_series(std::iter::once(Rectangle::new(
+                                [at(c, r), at(c + 1, r + 1)],
+                                fill(v).filled(),
+                            )))?;
+                            let text = if v.is_finite() {
+                                format!("{v:.*}", panel.digits)
+                            } else {
+                                "n/a".to_string()
+                            };
+                            chart.draw_series(std::iter::once(Text::new(
+                                text,
+                                (
+                                    SegmentValue::CenterOf(c as i32),
+                                    SegmentValue::CenterOf(r as i32),
+                                ),
+                                TextStyle::from(("sans-serif", 12).into_font()).pos(centre),
+                            )))?;
+                        }
+                    }
+                    for (r, c, label) in &panel.marks {
+                        if *r >= ny || *c >= nx {
+                            continue;
+                        }
+                        chart.draw_series(std::iter::once(Rectangle::new(
+                            [at(*c, *r), at(c + 1, r + 1)],
+                            BLACK.stroke_width(3),
+                        )))?;
+                        chart.draw_series(std::iter::once(Text::new(
+                            clean(label),
+                            (
+                                SegmentValue::Exact(*c as i32),
+                                SegmentValue::Exact(*r as i32 + 1),
+                            ),
+                            TextStyle::from(("sans-serif", 12).into_font())
+                                .pos(Pos::new(HPos::Left, VPos::Top)),
+                        )))?;
+                    }
+                }
+                root.present()
+            })();
+        }
+        svg
     }
 }
 
