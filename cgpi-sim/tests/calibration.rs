@@ -1,4 +1,5 @@
-//! The two premise sets of the simulated world (issue 11).
+//! The premise sets of the simulated world (issues 11 and 19; `oriented`,
+//! the default since issue 19, is tested in `oriented.rs`).
 //!
 //! * `original` reproduces the results measured before issue 11 (the
 //!   figures the README printed then, committed in 540ce61).
@@ -48,9 +49,16 @@ fn nav(suite: &Suite, o: &RunOptions, spec: &MethodSpec) -> (f64, f64, f64) {
 }
 
 #[test]
-fn the_premise_sets_are_named_and_calibrated_is_the_default() {
-    assert_eq!(PerceptionParams::default(), PerceptionParams::calibrated());
+fn the_premise_sets_are_named_and_oriented_is_the_default() {
+    assert_eq!(PerceptionParams::default(), PerceptionParams::oriented());
+    assert_eq!(Premises::default(), Premises::Oriented);
+    assert_eq!("oriented".parse::<Premises>(), Ok(Premises::Oriented));
+    assert_eq!(Premises::Oriented.params(), PerceptionParams::oriented());
     assert_eq!("calibrated".parse::<Premises>(), Ok(Premises::Calibrated));
+    assert_eq!(
+        Premises::Calibrated.params(),
+        PerceptionParams::calibrated()
+    );
     assert_eq!("original".parse::<Premises>(), Ok(Premises::Original));
     assert_eq!(
         "calibrated-v1".parse::<Premises>(),

@@ -139,3 +139,54 @@ fn write_samples_when_asked() {
         std::fs::write(dir.join("line.svg"), chart.to_svg(760, 420)).unwrap();
     }
 }
+
+#[test]
+fn heatmaps_write_every_value_name_and_mark() {
+    use cgpi_sim::plot::{Heatmap, Heatmaps};
+    let panel = |title: &str, diverging: bool| Heatmap {
+        title: title.into(),
+        values: vec![vec![0.25, -1.5], vec![f64::NAN, 2.0]],
+        digits: 2,
+        diverging,
+        marks: vec![(1, 0, "fit C".into())],
+    };
+    let figure = Heatmaps {
+        title: "A map".into(),
+        x_label: "share".into(),
+        y_label: "level".into(),
+        columns: vec!["zero".into(), "one".into()],
+        rows: vec!["low".into(), "high".into()],
+        panels: vec![panel("CPC", false), panel("gain", true)],
+        per_line: 2,
+        notes: vec!["C: the paper's cell".into()],
+    };
+    let svg = figure.to_svg(800, 400);
+    assert_eq!(svg, figure.to_svg(800, 400), "deterministic");
+    assert!(all_coordinates_finite(&svg));
+    let t = texts(&svg);
+    for want in [
+        "A map",
+        "CPC",
+        "gain",
+        "share",
+        "level",
+        "zero",
+        "one",
+        "low",
+        "high",
+        "0.25",
+        "-1.50",
+        "2.00",
+        "n/a",
+        "fit C",
+        "C: the paper's cell",
+    ] {
+        assert!(
+            t.iter().filter(|s| *s == want).count() >= 1,
+            "{want:?} missing from {t:?}"
+        );
+    }
+    // Each of the two panels writes its four cells and outlines one mark.
+    assert_eq!(t.iter().filter(|s| *s == "n/a").count(), 2);
+    assert_eq!(t.iter().filter(|s| *s == "fit C").count(), 2);
+}
