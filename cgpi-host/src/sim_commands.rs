@@ -743,12 +743,16 @@ struct MapCell {
     spl_gain_points: Ci95,
     relative_cpc: Ci95,
     relative_wur_percent: Ci95,
+    grounded_cpc: Ci95,
+    grounded_wur_percent: Ci95,
 }
 
 /// `cgpi map`: when CGPI helps. Over a grid of the hypothesis's share of
 /// the backbone's belief error and of the common-mode level's size, CGPI's
 /// CPC and WUR, its SR and SPL gain over the frozen backbone, and the
-/// relative hypothesis's CPC and WUR, on unseen generated houses; marks the
+/// relative hypothesis's and the grounded evidence's CPC and WUR (the
+/// signals with the reference alone and the grounding alone), on unseen
+/// generated houses; marks the
 /// world's own cell and the cells nearest to the paper's CGPI and
 /// relative-hypothesis CPC/WUR. Writes `map.svg` and `map.json` to `out`.
 pub fn map(o: &MapOptions) -> Result<(), String> {
@@ -775,8 +779,8 @@ pub fn map(o: &MapOptions) -> Result<(), String> {
                 nuisance,
                 ..o.world
             };
-            let (mut cpc, mut wur, mut dsr, mut dspl, mut rcpc, mut rwur) =
-                (vec![], vec![], vec![], vec![], vec![], vec![]);
+            let (mut cpc, mut wur, mut dsr, mut dspl) = (vec![], vec![], vec![], vec![]);
+            let (mut rcpc, mut rwur, mut gcpc, mut gwur) = (vec![], vec![], vec![], vec![]);
             for (i, &seed) in o.seeds.iter().enumerate() {
                 let (suite, opts, cfg) = builtin_setup(seed, o.episodes, p, Config::default(), 0);
                 let by_name = |name: &str| {
@@ -804,6 +808,20 @@ pub fn map(o: &MapOptions) -> Result<(), String> {
                 )
                 .map_err(|e| e.to_string())?;
                 progress.inc(1);
+                let g = score(
+                    &suite,
+                    seed,
+                    &run(
+                        &suite.worlds,
+                        &suite.stream,
+                        &by_name("signal-grounded-evidence")?,
+                        &opts,
+                    ),
+                )
+                .map_err(|e| e.to_string())?;
+                progress.inc(1);
+                gcpc.extend(g.cpc);
+                gwur.extend(g.wur.map(|w| 100.0 * w));
                 cpc.extend(c.cpc);
                 wur.extend(c.wur.map(|w| 100.0 * w));
                 dsr.push(100.0 * (c.nav.sr - frozen[i].sr));
@@ -820,6 +838,8 @@ pub fn map(o: &MapOptions) -> Result<(), String> {
                 spl_gain_points: Ci95::of(&dspl),
                 relative_cpc: Ci95::of(&rcpc),
                 relative_wur_percent: Ci95::of(&rwur),
+                grounded_cpc: Ci95::of(&gcpc),
+                grounded_wur_percent: Ci95::of(&gwur),
             });
         }
     }
@@ -894,7 +914,7 @@ pub fn map(o: &MapOptions) -> Result<(), String> {
         t
     };
     type Pick = fn(&MapCell) -> Ci95;
-    let panels: [(&str, &str, Pick, usize, bool); 6] = [
+    let panels: [(&str, &str, Pick, usize, bool); 8] = [
         ("CGPI CPC", "CPC of CGPI's signal", |c| c.cgpi_cpc, 3, false),
         (
             "CGPI WUR %",
@@ -928,6 +948,20 @@ pub fn map(o: &MapOptions) -> Result<(), String> {
             "relative hypothesis WUR %",
             "WUR of the relative hypothesis (%)",
             |c| c.relative_wur_percent,
+            1,
+            false,
+        ),
+        (
+            "grounded evidence CPC",
+            "CPC of the grounded evidence (absolute, no reference)",
+            |c| c.grounded_cpc,
+            3,
+            false,
+        ),
+        (
+            "grounded evidence WUR %",
+            "WUR of the grounded evidence (%)",
+            |c| c.grounded_wur_percent,
             1,
             false,
         ),
@@ -988,11 +1022,11 @@ pub fn map(o: &MapOptions) -> Result<(), String> {
                 marks: merged.clone(),
             })
             .collect(),
-        per_line: 3,
+        per_line: 4,
         notes,
     };
     std::fs::create_dir_all(&o.out).map_err(|e| format!("{}: {e}", o.out.display()))?;
-    std::fs::write(o.out.join("map.svg"), figure.to_svg(1200, 780)).map_err(|e| e.to_string())?;
+    std::fs::write(o.out.join("map.svg"), figure.to_svg(1560, 800)).map_err(|e| e.to_string())?;
     let v = json!({
         "world": o.world, "episodes": o.episodes, "seeds": o.seeds,
         "paper": {"cgpi": {"cpc": PAPER_CGPI.0, "wur_percent": PAPER_CGPI.1}, "relative_hypothesis": {"cpc": PAPER_RELATIVE.0, "wur_percent": PAPER_RELATIVE.1}},
