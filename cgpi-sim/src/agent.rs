@@ -396,7 +396,7 @@ impl PerceptionParams {
     }
 
     /// The oriented premises (issue 19) with the parameters `cgpi calibrate
-    /// --mp3d ../shared/data/mp3d --search` chose on tuning worlds from
+    /// --mp3d <the Matterport3D directory> --search` chose on tuning worlds from
     /// [`PerceptionParams::oriented_start`] ([`crate::calibrate::search_oriented`];
     /// the evidence stages settled in round 3, loss 3.97). The backbone's
     /// parameters are the calibrated set's; the hypothesis share ended at
