@@ -1,4 +1,4 @@
-//! The simulator's commands: `cgpi demo`, `cgpi eval`, `cgpi sweep`, `cgpi tune`, `cgpi calibrate`.
+//! The simulator's commands: `cgpi demo`, `cgpi eval`, `cgpi sweep`, `cgpi map`, `cgpi tune`, `cgpi calibrate`.
 //!
 //! Owns: what each command runs, prints and writes. Must not touch: the
 //! simulation itself (`cgpi_sim::run`, `cgpi_sim::eval`).

@@ -1,9 +1,11 @@
 //! Calibration of the simulated world and backbone to the published
-//! baselines (issue 11), never of CGPI.
+//! baselines (issues 11 and 19), never of CGPI.
 //!
 //! Owns: the calibration targets (with the paper tables they come from),
-//! the measurements behind them on tuning worlds, the seeded search that
-//! chose [`PerceptionParams::calibrated`], and the predictions reported
+//! the measurements behind them on tuning worlds, the seeded searches that
+//! chose [`PerceptionParams::calibrated`] ([`search`]) and
+//! [`PerceptionParams::oriented`] ([`search_oriented`], evidence stages
+//! only, on issue 19's four evidence targets), and the predictions reported
 //! beside them. Must not touch: CGPI's configuration (every CGPI run uses
 //! `Config::default()` with the suite's seen statistics), the metrics'
 //! definitions, the loop.
