@@ -397,17 +397,17 @@ impl PerceptionParams {
 
     /// The oriented premises (issue 19) with the parameters `cgpi calibrate
     /// --mp3d <the Matterport3D directory> --search` chose on tuning worlds from
-    /// [`PerceptionParams::oriented_start`] ([`crate::calibrate::search_oriented`];
-    /// the evidence stages settled in round 3, loss 3.97). The backbone's
-    /// parameters are the calibrated set's; the hypothesis share ended at
-    /// its grid's edge, 0.
+    /// [`PerceptionParams::oriented_start`] ([`crate::calibrate::search_oriented`]:
+    /// the evidence stages settled in round 2, loss 1.07, every target met on
+    /// both tuning sources). The backbone's parameters are the calibrated
+    /// set's.
     pub const fn oriented() -> Self {
         PerceptionParams {
-            grounded_noise: 0.7,
-            nuisance: 0.7,
-            hypothesis_noise: 1.5,
-            hypothesis_share: 0.0,
-            unseen_level: 0.55,
+            grounded_noise: 0.5,
+            nuisance: 0.5,
+            hypothesis_noise: 1.0,
+            hypothesis_share: 0.25,
+            unseen_level: 0.65,
             ..PerceptionParams::oriented_start()
         }
     }

@@ -500,7 +500,20 @@ pub const GRID_HYPOTHESIS_SHARE: [f32; 5] = [0.0, 0.25, 0.5, 0.75, 1.0];
 pub const GRID_O_GROUNDED_NOISE: [f32; 7] = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0];
 pub const GRID_O_HYPOTHESIS_NOISE: [f32; 6] = [0.7, 1.0, 1.5, 2.0, 2.5, 3.0];
 pub const GRID_O_HYPOTHESIS_SHARE: [f32; 5] = [0.0, 0.25, 0.5, 0.75, 1.0];
-/// Stage E of the oriented search: `unseen_level` (premise 8 of `oriented`).
+/// Most rounds of the oriented search's alternating stages C and D.
+///
+/// Its second run had three stages (C grounded noise, D hypothesis noise x
+/// share, E unseen level) and the calibrated search's cap of 3 rounds; its
+/// third round still moved the unseen level (0.5 -> 0.55). With 8 rounds it
+/// settled in round 4 where it was (loss 3.97, both absolute CPCs on the
+/// houses just outside their bands): a point of coordinate descent only. A
+/// probe found grounded noise 0.6 with unseen level 0.6 (loss 1.28), which
+/// neither stage reaches alone, since both set the absolute signals' WUR. So
+/// stage C now searches the two jointly.
+pub const ORIENTED_EVIDENCE_ROUNDS: usize = 8;
+
+/// The oriented search's `unseen_level` grid (premise 8 of `oriented`),
+/// searched jointly with the grounded noise in stage C.
 pub const GRID_UNSEEN_LEVEL: [f32; 9] = [0.0, 0.3, 0.5, 0.55, 0.6, 0.65, 0.7, 0.8, 1.0];
 
 /// Most rounds of the alternating evidence stages C and D.
@@ -532,10 +545,9 @@ pub fn search_size() -> usize {
 
 /// Most grid points [`search_oriented`] evaluates.
 pub fn oriented_search_size() -> usize {
-    EVIDENCE_ROUNDS
-        * (GRID_O_GROUNDED_NOISE.len()
-            + GRID_O_HYPOTHESIS_NOISE.len() * GRID_O_HYPOTHESIS_SHARE.len()
-            + GRID_UNSEEN_LEVEL.len())
+    ORIENTED_EVIDENCE_ROUNDS
+        * (GRID_O_GROUNDED_NOISE.len() * GRID_UNSEEN_LEVEL.len()
+            + GRID_O_HYPOTHESIS_NOISE.len() * GRID_O_HYPOTHESIS_SHARE.len())
 }
 
 /// The search of the oriented premises (issue 19) from `start`
@@ -546,10 +558,10 @@ pub fn oriented_search_size() -> usize {
 /// random numbers as under `calibrated` (premises 0–5 unchanged), so their
 /// runs, and stages A, T and B, are bit for bit those of the calibrated
 /// search (a test checks the frozen runs). The evidence stages alternate,
-/// up to [`EVIDENCE_ROUNDS`] rounds, until a round leaves the parameters
-/// where it found them: C `grounded_noise` (= `nuisance`), D
-/// `hypothesis_noise` x `hypothesis_share`, E `unseen_level`, each scored by
-/// the one joint loss [`ORIENTED_EVIDENCE_KEYS`].
+/// up to [`ORIENTED_EVIDENCE_ROUNDS`] rounds, until a round leaves the parameters
+/// where it found them: C `grounded_noise` (= `nuisance`) x `unseen_level`,
+/// D `hypothesis_noise` x `hypothesis_share`, each scored by the one joint
+/// loss [`ORIENTED_EVIDENCE_KEYS`].
 pub fn search_oriented(
     sources: &[Source],
     seeds: &[u64],
@@ -565,17 +577,23 @@ pub fn search_oriented(
     };
     let keys = &ORIENTED_EVIDENCE_KEYS;
     let mut p = start;
-    for round in 1..=EVIDENCE_ROUNDS {
+    for round in 1..=ORIENTED_EVIDENCE_ROUNDS {
         let before = p;
+        let mut grid = Vec::new();
+        for &g in &GRID_O_GROUNDED_NOISE {
+            for &unseen_level in &GRID_UNSEEN_LEVEL {
+                grid.push(PerceptionParams {
+                    unseen_level,
+                    ..p.with_grounded_noise(g)
+                });
+            }
+        }
         p = best_of(
-            "C: grounded_noise (= nuisance) -> both absolute signals' CPC and WUR",
+            "C: grounded_noise (= nuisance), unseen_level -> both absolute signals' CPC and WUR",
             round,
             sources,
             seeds,
-            GRID_O_GROUNDED_NOISE
-                .iter()
-                .map(|&x| p.with_grounded_noise(x))
-                .collect(),
+            grid,
             absolute,
             keys,
             &mut log,
@@ -597,20 +615,6 @@ pub fn search_oriented(
             sources,
             seeds,
             grid,
-            absolute,
-            keys,
-            &mut log,
-            progress,
-        )?;
-        p = best_of(
-            "E: unseen_level -> both absolute signals' CPC and WUR",
-            round,
-            sources,
-            seeds,
-            GRID_UNSEEN_LEVEL
-                .iter()
-                .map(|&unseen_level| PerceptionParams { unseen_level, ..p })
-                .collect(),
             absolute,
             keys,
             &mut log,

@@ -134,11 +134,11 @@ fn the_frozen_backbone_runs_as_under_calibrated() {
 /// The seen evidence statistics of the small fixed suite (60 episodes,
 /// seed 11) under `oriented`, recorded from this test's run when the fit
 /// was chosen: golden values, so any change to the oriented evidence shows
-/// up here. (The safety view's mean, -0.45, is the negated risk bias -0.3
+/// up here. (The safety view's mean, -0.46, is the negated risk bias -0.3
 /// plus half the candidates' mean progress, about -0.19 as the progress
 /// view shows, minus half their revisit rate.)
-const PINNED_MU: [f32; 4] = [0.06977036, -0.19357304, -0.14029694, -0.45449525];
-const PINNED_SIGMA: [f32; 4] = [1.8465458, 1.7245679, 2.0851557, 1.8259435];
+const PINNED_MU: [f32; 4] = [0.063063614, -0.19142704, -0.16354904, -0.45753494];
+const PINNED_SIGMA: [f32; 4] = [1.3577236, 1.3424053, 1.4654002, 1.3050768];
 
 #[test]
 fn oriented_evidence_statistics_on_a_small_fixed_suite_are_pinned() {
