@@ -8,7 +8,9 @@
 //!   seen world's does not;
 //! * premises 0–5 unchanged: the frozen backbone's output on the small fixed
 //!   suite is the golden value pinned for `calibrated` in `calibration.rs`
-//!   (it never reads the evidence, and the random draws are the same).
+//!   (it never reads the evidence, and the random draws are the same);
+//! * the fit: the seen evidence statistics of that suite are pinned, and its
+//!   absolute signals fall within the calibration targets' bands.
 
 use cgpi_core::Config;
 use cgpi_sim::agent::{grounded, make_step_in, EpisodeContext, PerceptionParams, Premises, SimRng};
@@ -160,4 +162,39 @@ fn oriented_evidence_statistics_on_a_small_fixed_suite_are_pinned() {
             stats.sigma
         );
     }
+}
+
+/// Independent bounds, not golden values (these runs adapt, so they
+/// depend on the core's arithmetic): on the small fixed suite the oriented
+/// default's absolute signals fall within all four evidence targets' bands
+/// (CPC 0.30 and 0.41 ± 0.05, WUR 31.2 % and 24.4 % ± 5 points; recorded
+/// when the fit was chosen: 0.293 / 28.8 % and 0.413 / 27.3 %), and the
+/// observed grounded evidence ranks moves better than the pre-action
+/// hypothesis.
+#[test]
+fn the_absolute_signals_meet_their_rank_and_sign_targets_on_the_small_suite() {
+    let p = PerceptionParams::oriented();
+    let o = RunOptions {
+        seed: 11,
+        perception: p,
+        horizon: 0,
+    };
+    let suite = builtin_suite_in(11, 60, &p, false);
+    let cfg = suite_config(&suite, Config::default(), &o);
+    let signal = |name: &str| {
+        let spec = cgpi_sim::eval::all_methods(cfg)
+            .into_iter()
+            .find(|m| m.name == name)
+            .unwrap();
+        let r = score(&suite, 11, &run(&suite.worlds, &suite.stream, &spec, &o)).unwrap();
+        (r.cpc.unwrap(), 100.0 * r.wur.unwrap())
+    };
+    let (h_cpc, h_wur) = signal("signal-absolute-hypothesis");
+    let (g_cpc, g_wur) = signal("signal-grounded-evidence");
+    eprintln!("hypothesis {h_cpc} / {h_wur} %, grounded {g_cpc} / {g_wur} %");
+    assert!((h_cpc - 0.30).abs() <= 0.05, "hypothesis CPC {h_cpc}");
+    assert!((g_cpc - 0.41).abs() <= 0.05, "grounded CPC {g_cpc}");
+    assert!((h_wur - 31.2).abs() <= 5.0, "hypothesis WUR {h_wur}");
+    assert!((g_wur - 24.4).abs() <= 5.0, "grounded WUR {g_wur}");
+    assert!(g_cpc > h_cpc, "{g_cpc} <= {h_cpc}");
 }
