@@ -44,6 +44,8 @@ enum Command {
     Eval(EvalArgs),
     /// SR gain of CGPI over the frozen backbone against shift strength and evidence noise.
     Sweep(SweepArgs),
+    /// When CGPI helps: its CPC, WUR and SR/SPL gain against the hypothesis's share of the belief error and the common-mode level.
+    Map(MapArgs),
     /// Calibration report of the simulated world (issue 11): targets, achieved values, parameters.
     Calibrate {
         /// The optional Matterport3D data directory (connectivity/, R2R_train.json, R2R_val_seen.json; not in the repository).
@@ -62,11 +64,14 @@ enum Command {
         search: bool,
         #[arg(long)]
         json: bool,
+        /// World premises to report (and, with --search, fit): oriented (the default) or calibrated.
+        #[arg(long, visible_alias = "premises", default_value = "oriented")]
+        world: Premises,
     },
     /// The grid search that chose CGPI's defaults, on tuning worlds only.
     Tune {
-        /// World premises: calibrated (the default fit), calibrated-v1 (the first fit) or original (before issue 11).
-        #[arg(long, default_value = "calibrated")]
+        /// World premises: oriented (issue 19, Risk as safety; the default), calibrated (issue 11), calibrated-v1 (its first fit) or original (before issue 11).
+        #[arg(long, visible_alias = "premises", default_value = "oriented")]
         world: Premises,
         #[arg(long, default_value_t = 120, value_parser = positive)]
         episodes: usize,
@@ -146,8 +151,8 @@ struct DemoArgs {
     /// Output directory for the step log, summary.json and the SVG plots.
     #[arg(long, default_value = "target/cgpi-demo")]
     out: PathBuf,
-    /// World premises: calibrated (fitted to the published baselines; the default), calibrated-v1 (the first fit) or original (before issue 11).
-    #[arg(long, default_value = "calibrated")]
+    /// World premises: oriented (issue 19, Risk as safety; the default), calibrated (issue 11), calibrated-v1 (its first fit) or original (before issue 11).
+    #[arg(long, visible_alias = "premises", default_value = "oriented")]
     world: Premises,
     /// Strength of the unseen worlds' backbone shift (default: the world's).
     #[arg(long)]
@@ -179,8 +184,8 @@ struct EvalArgs {
     /// CGPI configuration (TOML) instead of the defaults.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// World premises: calibrated (fitted to the published baselines; the default), calibrated-v1 (the first fit) or original (before issue 11).
-    #[arg(long, default_value = "calibrated")]
+    /// World premises: oriented (issue 19, Risk as safety; the default), calibrated (issue 11), calibrated-v1 (its first fit) or original (before issue 11).
+    #[arg(long, visible_alias = "premises", default_value = "oriented")]
     world: Premises,
     /// Run the stream on seen-like worlds (no shift) instead of unseen ones.
     #[arg(long)]
@@ -200,12 +205,32 @@ struct SweepArgs {
     shifts: Vec<f32>,
     #[arg(long, value_delimiter = ',', default_value = "0.15,0.225,0.3,0.6,1.2")]
     noises: Vec<f32>,
-    /// World premises: calibrated (the default fit), calibrated-v1 (the first fit) or original (before issue 11).
-    #[arg(long, default_value = "calibrated")]
+    /// World premises: oriented (issue 19, Risk as safety; the default), calibrated (issue 11), calibrated-v1 (its first fit) or original (before issue 11).
+    #[arg(long, visible_alias = "premises", default_value = "oriented")]
     world: Premises,
     /// Write sweep.svg and sweep.json here.
     #[arg(long)]
     out: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct MapArgs {
+    #[arg(long, default_value_t = 150, value_parser = positive)]
+    episodes: usize,
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+    seeds: Vec<u64>,
+    /// Shares of the backbone's belief error the pre-action hypothesis inherits.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.25,0.5,0.75,1")]
+    shares: Vec<f32>,
+    /// Sizes of the common-mode level (nuisance) the movement reference cancels.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.25,0.5,0.7,1,1.5")]
+    levels: Vec<f32>,
+    /// World premises: oriented (the default) or calibrated (either fit).
+    #[arg(long, visible_alias = "premises", default_value = "oriented")]
+    world: Premises,
+    /// Write map.svg and map.json here.
+    #[arg(long, default_value = "target/cgpi-map")]
+    out: PathBuf,
 }
 
 /// The QEMU machines the firmware runs on (`cgpi_host::qemu::Board`).
@@ -868,6 +893,15 @@ fn main() -> ExitCode {
             a.out.as_deref(),
         )
         .map_err(|e| Failure(2, e)),
+        Command::Map(a) => commands::map(&commands::MapOptions {
+            episodes: a.episodes,
+            seeds: a.seeds,
+            shares: a.shares,
+            levels: a.levels,
+            world: a.world.params(),
+            out: a.out,
+        })
+        .map_err(|e| Failure(2, e)),
         Command::Calibrate {
             mp3d,
             seeds,
@@ -876,6 +910,7 @@ fn main() -> ExitCode {
             r2r_episodes,
             search,
             json,
+            world,
         } => commands::calibrate(&commands::CalibrateOptions {
             mp3d,
             seeds,
@@ -884,6 +919,7 @@ fn main() -> ExitCode {
             r2r_episodes,
             search,
             json,
+            world,
         })
         .map_err(|e| Failure(2, e)),
         Command::Tune {

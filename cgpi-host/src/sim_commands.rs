@@ -1,4 +1,4 @@
-//! The simulator's commands: `cgpi demo`, `cgpi eval`, `cgpi sweep`, `cgpi tune`, `cgpi calibrate`.
+//! The simulator's commands: `cgpi demo`, `cgpi eval`, `cgpi sweep`, `cgpi map`, `cgpi tune`, `cgpi calibrate`.
 //!
 //! Owns: what each command runs, prints and writes. Must not touch: the
 //! simulation itself (`cgpi_sim::run`, `cgpi_sim::eval`).
@@ -385,7 +385,7 @@ pub fn sweep(
                     hypothesis_noise: (2.0 * noise).max(world.hypothesis_noise),
                     ..world
                 },
-                Premises::Calibrated | Premises::CalibratedV1 => {
+                Premises::Oriented | Premises::Calibrated | Premises::CalibratedV1 => {
                     PerceptionParams { shift, ..world }.with_grounded_noise(noise)
                 }
             };
@@ -540,6 +540,9 @@ pub struct CalibrateOptions {
     pub r2r_episodes: usize,
     pub search: bool,
     pub json: bool,
+    /// The premise set reported (and, with `search`, fitted): `oriented`
+    /// or `calibrated` (either fit).
+    pub world: Premises,
 }
 
 fn fmt_ci(c: &Ci95, digits: usize) -> String {
@@ -550,12 +553,22 @@ fn fmt_ci(c: &Ci95, digits: usize) -> String {
     }
 }
 
-/// `cgpi calibrate`: the calibration report (targets, achieved values with
-/// 95% intervals on tuning worlds, the parameters) and, with `--search`, the
-/// search that chose them.
+/// `cgpi calibrate`: the calibration report (targets, the values measured
+/// before the fit, at its start, and after it, with 95% intervals, on
+/// tuning worlds and reported on others; the parameters) and, with
+/// `--search`, the search that chose them.
 pub fn calibrate(o: &CalibrateOptions) -> Result<(), String> {
     use cgpi_sim::calibrate::{
-        measure, search, search_size, Scope, Source, PREDICTED, SEARCH_START, TARGETS,
+        measure, oriented_search_size, search, search_oriented, search_size, Scope, Source,
+        PREDICTED, SEARCH_START, TARGETS,
+    };
+
+    let start = match o.world {
+        Premises::Oriented => PerceptionParams::oriented_start(),
+        Premises::Calibrated | Premises::CalibratedV1 => SEARCH_START,
+        Premises::Original => {
+            return Err("world original has no calibration (it predates issue 11)".into())
+        }
     };
 
     let train = match &o.mp3d {
@@ -582,104 +595,452 @@ pub fn calibrate(o: &CalibrateOptions) -> Result<(), String> {
             shuffle: true,
         });
     }
-    let mut params = PerceptionParams::calibrated();
+    let mut params = o.world.params();
     let mut search_log = Vec::new();
     if o.search {
-        let progress = bar(search_size() as u64, "grid points (at most)");
-        let (p, log) = search(&tuning, &o.seeds, SEARCH_START, &|| progress.inc(1))
-            .map_err(|e| e.to_string())?;
+        let oriented = o.world == Premises::Oriented;
+        let size = if oriented {
+            oriented_search_size()
+        } else {
+            search_size()
+        };
+        let progress = bar(size as u64, "grid points (at most)");
+        let tick = || progress.inc(1);
+        let (p, log) = if oriented {
+            search_oriented(&tuning, &o.seeds, start, &tick)
+        } else {
+            search(&tuning, &o.seeds, start, &tick)
+        }
+        .map_err(|e| e.to_string())?;
         progress.finish_and_clear();
         params = p;
         search_log = log;
     }
-    let mut sections = Vec::new();
-    for s in &tuning {
-        sections.push((
-            "tuning",
-            s.name(),
-            o.seeds.clone(),
-            measure(s, &params, &o.seeds, Scope::ALL).map_err(|e| e.to_string())?,
-        ));
-    }
-    let report_houses = Source::Houses {
-        episodes: o.episodes,
-    };
-    sections.push((
+    let mut sources: Vec<(&str, Source, &[u64])> = tuning
+        .iter()
+        .map(|s| ("tuning", *s, &o.seeds[..]))
+        .collect();
+    sources.push((
         "report",
-        report_houses.name(),
-        o.report_seeds.clone(),
-        measure(&report_houses, &params, &o.report_seeds, Scope::ALL).map_err(|e| e.to_string())?,
+        Source::Houses {
+            episodes: o.episodes,
+        },
+        &o.report_seeds,
     ));
     if let Some(d) = &val_seen {
-        let s = Source::R2r {
-            data: d,
-            limit: usize::MAX,
-            shuffle: false,
-        };
-        sections.push((
+        sources.push((
             "report",
-            s.name(),
-            o.report_seeds.clone(),
-            measure(&s, &params, &o.report_seeds, Scope::ALL).map_err(|e| e.to_string())?,
+            Source::R2r {
+                data: d,
+                limit: usize::MAX,
+                shuffle: false,
+            },
+            &o.report_seeds,
         ));
     }
+    let mut sections = Vec::new();
+    for (role, s, seeds) in &sources {
+        let after = measure(s, &params, seeds, Scope::ALL).map_err(|e| e.to_string())?;
+        let before = measure(s, &start, seeds, Scope::ALL).map_err(|e| e.to_string())?;
+        sections.push((*role, s.name(), seeds.to_vec(), before, after));
+    }
+    let values = |m: &cgpi_sim::calibrate::Measured| {
+        m.values
+            .iter()
+            .map(|(k, v, c)| json!({"key": k, "per_seed": v, "ci95": c}))
+            .collect::<Vec<_>>()
+    };
     if o.json {
         let v = json!({
+            "world": o.world,
+            "start": start,
             "params": params,
             "targets": TARGETS,
             "predicted_published": PREDICTED.iter().map(|p| json!({"key": p.0, "what": p.1, "published": p.2, "source": p.3})).collect::<Vec<_>>(),
-            "sections": sections.iter().map(|(role, name, seeds, m)| json!({"role": role, "source": name, "seeds": seeds, "measured": m.values.iter().map(|(k, v, c)| json!({"key": k, "per_seed": v, "ci95": c})).collect::<Vec<_>>()})).collect::<Vec<_>>(),
+            "sections": sections.iter().map(|(role, name, seeds, before, after)| json!({"role": role, "source": name, "seeds": seeds, "measured_before": values(before), "measured": values(after)})).collect::<Vec<_>>(),
             "search": search_log,
         });
         outln!("{v}")?;
         return Ok(());
     }
     outln!(
-        "world premises: calibrated; parameters:\n{}\n",
-        serde_json::to_string_pretty(&params).map_err(|e| e.to_string())?
+        "world premises: {}; parameters (after the fit):\n{}\n\nbefore = at the start of the fit, written down before it:\n{}\n",
+        o.world,
+        serde_json::to_string_pretty(&params).map_err(|e| e.to_string())?,
+        serde_json::to_string_pretty(&start).map_err(|e| e.to_string())?
     )?;
-    for (role, name, seeds, m) in &sections {
+    let digits = |k: &str| if k.starts_with("cpc") { 3 } else { 1 };
+    let met = |c: Option<&Ci95>, aim: f64, tol: f64| {
+        c.and_then(|c| c.mean)
+            .map_or("n/a", |x| if (x - aim).abs() <= tol { "yes" } else { "no" })
+    };
+    for (role, name, seeds, before, after) in &sections {
         outln!("## {role}: {name}, seeds {seeds:?} (mean ± 95% interval over seeds)\n")?;
-        outln!("| target | published | aim | measured | met |\n|---|---|---|---|---|")?;
+        outln!(
+            "| target | published | aim | before | met | after | met |\n|---|---|---|---|---|---|---|"
+        )?;
         for t in TARGETS {
-            let c = m.get(t.key);
-            let (cell, met) = match c {
-                Some(c) => (
-                    fmt_ci(c, if t.key.starts_with("cpc") { 3 } else { 1 }),
-                    c.mean.map_or("n/a", |x| {
-                        if (x - t.aim).abs() <= t.tolerance {
-                            "yes"
-                        } else {
-                            "no"
-                        }
-                    }),
-                ),
-                None => ("n/a".into(), "n/a"),
+            let cell = |m: &cgpi_sim::calibrate::Measured| {
+                m.get(t.key)
+                    .map_or("n/a".into(), |c| fmt_ci(c, digits(t.key)))
             };
             outln!(
-                "| {} | {} ({}) | {} ± {} | {} | {} |",
+                "| {} | {} ({}) | {} ± {} | {} | {} | {} | {} |",
                 t.what,
                 t.published,
                 t.source,
                 t.aim,
                 t.tolerance,
-                cell,
-                met
+                cell(before),
+                met(before.get(t.key), t.aim, t.tolerance),
+                cell(after),
+                met(after.get(t.key), t.aim, t.tolerance)
             )?;
         }
-        outln!("\n| prediction (not fitted) | published | measured |\n|---|---|---|")?;
+        outln!("\n| prediction (not fitted) | published | before | after |\n|---|---|---|---|")?;
         for (k, what, published, src) in PREDICTED {
-            let cell = m.get(k).map_or("n/a".into(), |c| {
-                fmt_ci(c, if k.starts_with("cpc") { 3 } else { 1 })
-            });
-            outln!("| {what} | {published} ({src}) | {cell} |")?;
-        }
-        for k in ["wur_absolute_hypothesis", "wur_grounded_evidence"] {
-            if let Some(c) = m.get(k) {
-                outln!("| {k} (%) | | {} |", fmt_ci(c, 1))?;
-            }
+            let cell = |m: &cgpi_sim::calibrate::Measured| {
+                m.get(k).map_or("n/a".into(), |c| fmt_ci(c, digits(k)))
+            };
+            outln!(
+                "| {what} | {published} ({src}) | {} | {} |",
+                cell(before),
+                cell(after)
+            )?;
         }
         outln!()?;
     }
+    Ok(())
+}
+
+/// What `cgpi map` sweeps.
+pub struct MapOptions {
+    pub episodes: usize,
+    pub seeds: Vec<u64>,
+    /// Shares of the backbone's belief error the pre-action hypothesis inherits.
+    pub shares: Vec<f32>,
+    /// Sizes (standard deviation of each part, episode and step) of the
+    /// common-mode level the movement reference cancels.
+    pub levels: Vec<f32>,
+    /// The world around which the map is drawn (its other parameters stay).
+    pub world: PerceptionParams,
+    pub out: PathBuf,
+}
+
+/// The published CPC/WUR (%) of CGPI's and the relative hypothesis's
+/// signals, and the tolerances (those of the absolute signals' targets)
+/// in which a map cell counts as matching them.
+const PAPER_CGPI: (f64, f64) = (0.572, 15.4);
+const PAPER_RELATIVE: (f64, f64) = (0.463, 22.1);
+const MATCH_TOLERANCE: (f64, f64) = (0.05, 5.0);
+
+/// One cell of the map: means over seeds.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+struct MapCell {
+    hypothesis_share: f32,
+    nuisance: f32,
+    cgpi_cpc: Ci95,
+    cgpi_wur_percent: Ci95,
+    sr_gain_points: Ci95,
+    spl_gain_points: Ci95,
+    relative_cpc: Ci95,
+    relative_wur_percent: Ci95,
+    grounded_cpc: Ci95,
+    grounded_wur_percent: Ci95,
+}
+
+/// `cgpi map`: when CGPI helps. Over a grid of the hypothesis's share of
+/// the backbone's belief error and of the common-mode level's size, CGPI's
+/// CPC and WUR, its SR and SPL gain over the frozen backbone, and the
+/// relative hypothesis's and the grounded evidence's CPC and WUR (the
+/// signals with the reference alone and the grounding alone), on unseen
+/// generated houses; marks the
+/// world's own cell and the cells nearest to the paper's CGPI and
+/// relative-hypothesis CPC/WUR. Writes `map.svg` and `map.json` to `out`.
+pub fn map(o: &MapOptions) -> Result<(), String> {
+    let cells_n = o.shares.len() * o.levels.len();
+    let progress = bar((o.seeds.len() * (1 + 2 * cells_n)) as u64, "runs");
+    let frozen_spec = MethodSpec {
+        name: "frozen".into(),
+        method: Method::Frozen,
+    };
+    // The frozen backbone never reads the evidence: one run per seed.
+    let mut frozen = Vec::new();
+    for &seed in &o.seeds {
+        let (suite, opts, _) = builtin_setup(seed, o.episodes, o.world, Config::default(), 0);
+        suite.check_not_empty().map_err(|e| e.to_string())?;
+        let rec = run(&suite.worlds, &suite.stream, &frozen_spec, &opts);
+        frozen.push(score(&suite, seed, &rec).map_err(|e| e.to_string())?.nav);
+        progress.inc(1);
+    }
+    let mut cells = Vec::new();
+    for &nuisance in &o.levels {
+        for &hypothesis_share in &o.shares {
+            let p = PerceptionParams {
+                hypothesis_share,
+                nuisance,
+                ..o.world
+            };
+            let (mut cpc, mut wur, mut dsr, mut dspl) = (vec![], vec![], vec![], vec![]);
+            let (mut rcpc, mut rwur, mut gcpc, mut gwur) = (vec![], vec![], vec![], vec![]);
+            for (i, &seed) in o.seeds.iter().enumerate() {
+                let (suite, opts, cfg) = builtin_setup(seed, o.episodes, p, Config::default(), 0);
+                let by_name = |name: &str| {
+                    all_methods(cfg)
+                        .into_iter()
+                        .find(|m| m.name == name)
+                        .ok_or_else(|| format!("no method {name}"))
+                };
+                let c = score(
+                    &suite,
+                    seed,
+                    &run(&suite.worlds, &suite.stream, &by_name("cgpi")?, &opts),
+                )
+                .map_err(|e| e.to_string())?;
+                progress.inc(1);
+                let r = score(
+                    &suite,
+                    seed,
+                    &run(
+                        &suite.worlds,
+                        &suite.stream,
+                        &by_name("signal-relative-hypothesis")?,
+                        &opts,
+                    ),
+                )
+                .map_err(|e| e.to_string())?;
+                progress.inc(1);
+                let g = score(
+                    &suite,
+                    seed,
+                    &run(
+                        &suite.worlds,
+                        &suite.stream,
+                        &by_name("signal-grounded-evidence")?,
+                        &opts,
+                    ),
+                )
+                .map_err(|e| e.to_string())?;
+                progress.inc(1);
+                gcpc.extend(g.cpc);
+                gwur.extend(g.wur.map(|w| 100.0 * w));
+                cpc.extend(c.cpc);
+                wur.extend(c.wur.map(|w| 100.0 * w));
+                dsr.push(100.0 * (c.nav.sr - frozen[i].sr));
+                dspl.push(100.0 * (c.nav.spl - frozen[i].spl));
+                rcpc.extend(r.cpc);
+                rwur.extend(r.wur.map(|w| 100.0 * w));
+            }
+            cells.push(MapCell {
+                hypothesis_share,
+                nuisance,
+                cgpi_cpc: Ci95::of(&cpc),
+                cgpi_wur_percent: Ci95::of(&wur),
+                sr_gain_points: Ci95::of(&dsr),
+                spl_gain_points: Ci95::of(&dspl),
+                relative_cpc: Ci95::of(&rcpc),
+                relative_wur_percent: Ci95::of(&rwur),
+                grounded_cpc: Ci95::of(&gcpc),
+                grounded_wur_percent: Ci95::of(&gwur),
+            });
+        }
+    }
+    progress.finish_and_clear();
+    let nx = o.shares.len();
+    let at = |i: usize| (i / nx, i % nx);
+    // The cell nearest (in tolerance units) to a published CPC/WUR pair.
+    let nearest = |pick: &dyn Fn(&MapCell) -> (Ci95, Ci95), target: (f64, f64)| {
+        cells
+            .iter()
+            .enumerate()
+            .filter_map(|(i, c)| {
+                let (cpc, wur) = pick(c);
+                let d = ((cpc.mean? - target.0) / MATCH_TOLERANCE.0).powi(2)
+                    + ((wur.mean? - target.1) / MATCH_TOLERANCE.1).powi(2);
+                Some((i, d.sqrt()))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    };
+    let near_cgpi = nearest(&|c| (c.cgpi_cpc, c.cgpi_wur_percent), PAPER_CGPI);
+    let near_rel = nearest(
+        &|c| (c.relative_cpc, c.relative_wur_percent),
+        PAPER_RELATIVE,
+    );
+    let own = cells.iter().position(|c| {
+        (c.hypothesis_share - o.world.hypothesis_share).abs() < 1e-6
+            && (c.nuisance - o.world.nuisance).abs() < 1e-6
+    });
+    let mut marks = Vec::new();
+    if let Some(i) = own {
+        marks.push((at(i).0, at(i).1, "fit".to_string()));
+    }
+    if let Some((i, _)) = near_cgpi {
+        marks.push((at(i).0, at(i).1, "C".to_string()));
+    }
+    if let Some((i, _)) = near_rel {
+        marks.push((at(i).0, at(i).1, "R".to_string()));
+    }
+    // Marks in one cell share one label.
+    let mut merged: Vec<(usize, usize, String)> = Vec::new();
+    for (r, c, l) in marks {
+        match merged.iter_mut().find(|m| m.0 == r && m.1 == c) {
+            Some(m) => m.2 = format!("{} {l}", m.2),
+            None => merged.push((r, c, l)),
+        }
+    }
+
+    let grid = |f: &dyn Fn(&MapCell) -> Ci95| -> Vec<Vec<f64>> {
+        cells
+            .chunks(nx.max(1))
+            .map(|row| row.iter().map(|c| f(c).mean.unwrap_or(f64::NAN)).collect())
+            .collect()
+    };
+    let table = |title: &str, f: &dyn Fn(&MapCell) -> Ci95, digits: usize| {
+        let mut t = format!("{title}\n\n| common-mode level \\ hypothesis share |");
+        for s in &o.shares {
+            t += &format!(" {s} |");
+        }
+        t += &format!("\n|---|{}\n", "---|".repeat(nx));
+        for (ri, row) in cells.chunks(nx.max(1)).enumerate() {
+            t += &format!("| {} |", o.levels[ri]);
+            for c in row {
+                let ci = f(c);
+                t += &match (ci.mean, ci.half_width) {
+                    (Some(m), Some(h)) => format!(" {m:+.digits$} ± {h:.digits$} |"),
+                    (Some(m), None) => format!(" {m:+.digits$} |"),
+                    _ => " n/a |".into(),
+                };
+            }
+            t += "\n";
+        }
+        t
+    };
+    type Pick = fn(&MapCell) -> Ci95;
+    let panels: [(&str, &str, Pick, usize, bool); 8] = [
+        ("CGPI CPC", "CPC of CGPI's signal", |c| c.cgpi_cpc, 3, false),
+        (
+            "CGPI WUR %",
+            "WUR of CGPI's signal (%)",
+            |c| c.cgpi_wur_percent,
+            1,
+            false,
+        ),
+        (
+            "SR gain (points)",
+            "SR(CGPI) - SR(frozen), points",
+            |c| c.sr_gain_points,
+            1,
+            true,
+        ),
+        (
+            "SPL gain (points)",
+            "SPL(CGPI) - SPL(frozen), points",
+            |c| c.spl_gain_points,
+            1,
+            true,
+        ),
+        (
+            "relative hypothesis CPC",
+            "CPC of the relative hypothesis",
+            |c| c.relative_cpc,
+            3,
+            false,
+        ),
+        (
+            "relative hypothesis WUR %",
+            "WUR of the relative hypothesis (%)",
+            |c| c.relative_wur_percent,
+            1,
+            false,
+        ),
+        (
+            "grounded evidence CPC",
+            "CPC of the grounded evidence (absolute, no reference)",
+            |c| c.grounded_cpc,
+            3,
+            false,
+        ),
+        (
+            "grounded evidence WUR %",
+            "WUR of the grounded evidence (%)",
+            |c| c.grounded_wur_percent,
+            1,
+            false,
+        ),
+    ];
+    outln!(
+        "cgpi map: world {}, unseen generated houses, {} episodes x seeds {:?}; mean ± 95% interval over seeds\n\
+         rows: common-mode level (nuisance, sd of each of its episode and step parts); columns: share of the backbone's belief error in the pre-action hypothesis\n",
+        o.world.premises, o.episodes, o.seeds
+    )?;
+    for (_, what, f, digits, _) in &panels {
+        outln!("{}", table(what, f, *digits))?;
+    }
+    let describe = |name: &str, near: Option<(usize, f64)>, target: (f64, f64)| {
+        match near {
+        Some((i, d)) => format!(
+            "{name} (paper CPC {} / WUR {} %): nearest cell share {} x level {} at {d:.1} tolerance units ({}; tolerance ± {} CPC, ± {} WUR points)",
+            target.0,
+            target.1,
+            cells[i].hypothesis_share,
+            cells[i].nuisance,
+            if d <= std::f64::consts::SQRT_2 { "within" } else { "outside" },
+            MATCH_TOLERANCE.0,
+            MATCH_TOLERANCE.1
+        ),
+        None => format!("{name}: no cell with a CPC and a WUR"),
+    }
+    };
+    let notes = vec![
+        format!(
+            "fit: the world's own cell (share {}, level {}).",
+            o.world.hypothesis_share, o.world.nuisance
+        ),
+        format!("C: {}", describe("CGPI", near_cgpi, PAPER_CGPI)),
+        format!(
+            "R: {}",
+            describe("relative hypothesis", near_rel, PAPER_RELATIVE)
+        ),
+    ];
+    for n in &notes {
+        outln!("{n}")?;
+    }
+    let figure = cgpi_sim::plot::Heatmaps {
+        title: format!(
+            "When CGPI helps ({} world, unseen houses, seeds {:?})",
+            o.world.premises, o.seeds
+        ),
+        x_label: "share of the backbone's belief error in the hypothesis".into(),
+        y_label: "common-mode level (sd)".into(),
+        columns: o.shares.iter().map(|s| s.to_string()).collect(),
+        rows: o.levels.iter().map(|s| s.to_string()).collect(),
+        panels: panels
+            .iter()
+            .map(|(title, _, f, digits, diverging)| cgpi_sim::plot::Heatmap {
+                title: (*title).into(),
+                values: grid(f),
+                digits: *digits,
+                diverging: *diverging,
+                marks: merged.clone(),
+            })
+            .collect(),
+        per_line: 4,
+        notes,
+    };
+    std::fs::create_dir_all(&o.out).map_err(|e| format!("{}: {e}", o.out.display()))?;
+    std::fs::write(o.out.join("map.svg"), figure.to_svg(1560, 800)).map_err(|e| e.to_string())?;
+    let v = json!({
+        "world": o.world, "episodes": o.episodes, "seeds": o.seeds,
+        "paper": {"cgpi": {"cpc": PAPER_CGPI.0, "wur_percent": PAPER_CGPI.1}, "relative_hypothesis": {"cpc": PAPER_RELATIVE.0, "wur_percent": PAPER_RELATIVE.1}},
+        "nearest_cgpi": near_cgpi.map(|(i, d)| json!({"cell": cells[i], "distance": d})),
+        "nearest_relative": near_rel.map(|(i, d)| json!({"cell": cells[i], "distance": d})),
+        "cells": cells,
+    });
+    std::fs::write(
+        o.out.join("map.json"),
+        serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
+    outln!("wrote {}/map.svg and map.json", o.out.display())?;
     Ok(())
 }
