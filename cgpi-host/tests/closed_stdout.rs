@@ -104,6 +104,7 @@ fn no_command_panics_on_a_closed_stdout() {
     let jsonl = jsonl.to_str().unwrap().to_string();
     let imported = tmp("imported.cgpilog").to_str().unwrap().to_string();
     let out_dir = tmp("out").to_str().unwrap().to_string();
+    let map_dir = tmp("map").to_str().unwrap().to_string();
     let requests = "{\"op\":\"hello\"}\n{\"op\":\"digest\"}\n";
     // Every command with arguments that make it print (small and fast).
     let cases: Vec<(&str, Vec<&str>, &str, Expect)> = vec![
@@ -138,6 +139,24 @@ fn no_command_panics_on_a_closed_stdout() {
                 "--methods",
                 "frozen,cgpi",
                 "--json",
+            ],
+            "",
+            Expect::Quiet,
+        ),
+        (
+            "map",
+            vec![
+                "map",
+                "--episodes",
+                "2",
+                "--seeds",
+                "1",
+                "--shares",
+                "0.5",
+                "--levels",
+                "0.5",
+                "--out",
+                &map_dir,
             ],
             "",
             Expect::Quiet,
