@@ -24,7 +24,7 @@
 //!   have their own gain, bias and relative noise. STOP carries completion
 //!   evidence. Under `original` and `calibrated` the Risk view of a move is
 //!   a raw risk score, high for revisits and low for progress (against the
-//!   orientation `method.md` §1 asks for; `oriented` corrects it).
+//!   orientation `docs/METHOD.md` §11.1 asks for; `oriented` corrects it).
 //! * **Normalisation.** `mu, sigma` are measured on seen worlds only
 //!   (`run::seen_statistics`).
 //!
@@ -135,8 +135,8 @@
 //!   draws in the same order: the frozen backbone and Tent (which never read
 //!   the evidence) produce bit for bit the runs of `calibrated`, so the six
 //!   backbone targets stay met with the backbone parameters fitted there.
-//! * **7. Every view is oriented "larger = more support"** (`method.md`
-//!   §1). Risk enters as *safety*, the negated risk: a move's safety view is
+//! * **7. Every view is oriented "larger = more support"** (`docs/METHOD.md`
+//!   §11.1). Risk enters as *safety*, the negated risk: a move's safety view is
 //!   `G_risk * (q - revisit) - bias_risk + noise`, so a revisit and a
 //!   regress (q < 0) lower it and progress raises it, like the other three
 //!   views. The same holds for the pre-action hypothesis (with its share of
@@ -145,7 +145,7 @@
 //!   unchanged but for the negated bias.
 //! * **8. Unseen scenes read lower.** The perception heads were trained on
 //!   the seen scans, and the normalisation statistics are the seen worlds'
-//!   (`method.md` §2). In an unseen scan every score they produce (every
+//!   (`docs/METHOD.md` §2.1). In an unseen scan every score they produce (every
 //!   view of every hypothesis, of STOP's completion evidence and of the
 //!   grounded evidence) reads lower by `unseen_level`: an unfamiliar scene
 //!   matches any instruction less well. It is the domain-level part of the

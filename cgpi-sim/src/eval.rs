@@ -474,7 +474,7 @@ fn cell(c: &Ci95, scale: f64, digits: usize) -> String {
 }
 
 /// The paper's published CPC and WUR (a fraction) of a method's proposal
-/// signal (`cgpi-paper.tex`, Table `tab:core_ablation`: REVERIE Val Unseen,
+/// signal (the paper's core ablation table, `docs/METHOD.md` §12: REVERIE Val Unseen,
 /// DUET), for the methods the table reports.
 pub fn published_signal(method: &str) -> Option<(f64, f64)> {
     match method {
