@@ -10,6 +10,8 @@
 #                                       preferred when present)
 #   chromium                            renders `cgpi report`'s page headless
 #                                       (cgpi-host/tests/report.rs)
+#   gcc-aarch64-linux-gnu libc6-dev-arm64-cross qemu-user-static
+#                                       build and run the AArch64 host (.ci/aarch64.sh)
 # --no-install-recommends matters: a recommended package conflicts with a newer
 # qemu-utils that some machines ship.
 set -euo pipefail
@@ -27,6 +29,13 @@ command -v size >/dev/null 2>&1 || need+=(binutils)
 # The bridge's example client (cgpi-host/examples/bridge_client.py) is run by a test.
 command -v python3 >/dev/null 2>&1 || need+=(python3)
 command -v chromium >/dev/null 2>&1 || need+=(chromium)
+# The AArch64 host build (.ci/aarch64.sh): Debian's cross linker and C
+# library, and qemu-aarch64 in user mode to run what it built.
+command -v aarch64-linux-gnu-gcc >/dev/null 2>&1 || need+=(gcc-aarch64-linux-gnu libc6-dev-arm64-cross)
+# ... and the Debian toolchain with std's sources (-Z build-std), rustup target or not.
+{ [ -x /usr/bin/cargo ] && [ -f /usr/lib/rustlib/src/rust/library/Cargo.lock ]; } ||
+  need+=(rustc-web cargo-web rust-web-src)
+command -v qemu-aarch64-static >/dev/null 2>&1 || need+=(qemu-user-static)
 # The Python package's tests (cgpi-py) run in a virtual environment.
 python3 -m venv --help >/dev/null 2>&1 || need+=(python3-venv)
 

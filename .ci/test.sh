@@ -54,6 +54,9 @@ if grep -qw avx2 /proc/cpuinfo && grep -qw fma /proc/cpuinfo; then cpu=x86-64-v3
 step "golden fixtures, bit for bit, from a release build for -C target-cpu=$cpu"
 RUSTFLAGS="-C target-cpu=$cpu" cargo test --release -p cgpi-tests --test golden --target-dir "target/$cpu"
 
+step "AArch64 Linux host (the robot's perception computer): cgpi-core's tests, the golden fixtures and cgpi replay --check under qemu-aarch64"
+bash .ci/aarch64.sh
+
 step "cargo fuzz smoke run (${CGPI_FUZZ_SECONDS:-20} s per target, on a copy of the committed corpus)"
 command -v cargo-fuzz >/dev/null 2>&1 || cargo +nightly install cargo-fuzz --locked
 for t in wire_service state_import steplog_read json_import; do
