@@ -9,15 +9,8 @@ use cgpi_core::wire::*;
 use cgpi_core::{Adapter, Config, StateError, STATE_VERSION};
 use common::{crc32_bitwise, random_outcome, random_step, seal, Rng};
 
-const N: usize = 8;
-const F: usize = 8;
-const H: usize = 8;
-const M: usize = 32;
+use cgpi_core::profile::firmware::{Service, F, H, M, N};
 type Fw = Adapter<N, F, H, M>;
-const RX: usize = request_frame_len::<N, F>();
-const TX: usize = response_frame_len::<N>();
-const S: usize = state_part_len::<N, F, H, M>();
-type Service = DeviceService<N, F, H, M, RX, TX, S>;
 
 /// The firmware profile after 300 steps of a seeded random stream, with a
 /// decision pending (so that every part of the blob is present).

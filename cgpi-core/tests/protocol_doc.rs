@@ -7,10 +7,13 @@
 //! `CGPI_PRINT_GOLDEN=1 cargo test -p cgpi-core --test protocol_doc -- --nocapture`
 //! prints the blocks (to write the document after a deliberate change).
 
+mod common;
+
 use cgpi_core::state::StatePart;
 use cgpi_core::wire::frame;
 use cgpi_core::wire::*;
 use cgpi_core::*;
+use common::crc32_bitwise;
 
 const N: usize = 8;
 const F: usize = 8;
@@ -287,22 +290,6 @@ fn blocks(doc: &str) -> Vec<(String, Vec<u8>)> {
         out.push((name.trim().to_string(), bytes));
     }
     out
-}
-
-/// Bitwise CRC-32/ISO-HDLC, independent of the `crc` crate.
-fn crc32_bitwise(bytes: &[u8]) -> u32 {
-    let mut crc = 0xFFFF_FFFFu32;
-    for &b in bytes {
-        crc ^= u32::from(b);
-        for _ in 0..8 {
-            crc = if crc & 1 != 0 {
-                (crc >> 1) ^ 0xEDB8_8320
-            } else {
-                crc >> 1
-            };
-        }
-    }
-    !crc
 }
 
 /// COBS decoding as the document describes it (independent of the crate).
