@@ -6,9 +6,11 @@
 //! test), a faulty line with rebooting devices ([`faults`]), the same
 //! faults on real ptys ([`relay`], also the `cgpi-relay` binary), the
 //! perception computer's deterministic bridge client ([`client`]) and both
-//! QEMU boards as resettable devices ([`board`]).
+//! QEMU boards as resettable devices ([`board`]), and `cgpi bridge` as a
+//! child process ([`bridge_process`]).
 
 pub mod board;
+pub mod bridge_process;
 pub mod client;
 pub mod faults;
 pub mod relay;

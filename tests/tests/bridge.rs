@@ -11,11 +11,10 @@
 use cgpi_tests::stream;
 
 use std::cell::RefCell;
-use std::io::{BufRead, BufReader, Cursor, Write};
+use std::io::{Cursor, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::rc::Rc;
-use std::sync::mpsc;
 use std::time::Duration;
 
 use cgpi_core::{Adapter, Candidate, CandidateKind, Config, Outcome, Scores, UpdateReport};
@@ -23,6 +22,7 @@ use cgpi_host::bridge::{self, digest_hex, Session, VirtualLink, VirtualTransport
 use cgpi_host::json::{JsonCandidate, JsonReport, JsonScores};
 use cgpi_host::link::{Link, LinkOptions, Transport};
 use cgpi_host::steplog::{LogCandidate, LogScores, Oracle, StepLog};
+use cgpi_tests::bridge_process::BridgeProcess;
 use serde_json::{json, Value};
 use stream::{lively_config, Stream};
 
@@ -86,79 +86,10 @@ impl<E: bridge::BridgeEngine<8, 8>, W: Write> Channel for Session<E, W, 8, 8> {
     }
 }
 
-/// The `cgpi` binary, its stdin and its stdout lines.
-struct BridgeProcess {
-    child: std::process::Child,
-    stdin: Option<std::process::ChildStdin>,
-    lines: mpsc::Receiver<String>,
-}
-
-impl BridgeProcess {
-    fn spawn(args: &[&str]) -> BridgeProcess {
-        let mut child = Command::new(cgpi_tests::cgpi_bin())
-            .args(args)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("run cgpi");
-        let stdout = child.stdout.take().unwrap();
-        let (tx, lines) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
-        BridgeProcess {
-            stdin: child.stdin.take(),
-            child,
-            lines,
-        }
-    }
-
-    fn stderr(&mut self) -> String {
-        let mut s = String::new();
-        if let Some(mut e) = self.child.stderr.take() {
-            let _ = std::io::Read::read_to_string(&mut e, &mut s);
-        }
-        s
-    }
-
-    /// Closes stdin; returns the exit status and stderr.
-    fn finish(mut self) -> (std::process::ExitStatus, String) {
-        drop(self.stdin.take());
-        let status = self.child.wait().unwrap();
-        assert!(
-            self.lines.recv_timeout(Duration::from_secs(5)).is_err(),
-            "output after the last answer"
-        );
-        let err = self.stderr();
-        (status, err)
-    }
-}
-
+/// The `cgpi` binary (`cgpi_tests::bridge_process`): an answer within 60 s.
 impl Channel for BridgeProcess {
     fn call_line(&mut self, line: &str) -> String {
-        let stdin = self.stdin.as_mut().unwrap();
-        writeln!(stdin, "{line}")
-            .and_then(|()| stdin.flush())
-            .expect("write to the bridge");
-        match self.lines.recv_timeout(Duration::from_secs(60)) {
-            Ok(l) => l,
-            Err(e) => {
-                let _ = self.child.kill();
-                panic!("no answer to {line} ({e:?}); stderr:\n{}", self.stderr());
-            }
-        }
-    }
-}
-
-impl Drop for BridgeProcess {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+        self.call_within(line, Duration::from_secs(60))
     }
 }
 
@@ -828,7 +759,7 @@ fn bridges_to(board: &cgpi_tests::Board) {
             .any(|n| n != &json!(0)),
         "the device saw the refused observe: {stats}"
     );
-    let (status, stderr) = bridge.finish();
+    let (status, stderr) = bridge.finish_without_more_output();
     assert!(status.success(), "{status:?}\n{stderr}");
 
     let log = StepLog::read(&log_path).unwrap();
@@ -941,7 +872,7 @@ fn an_acknowledged_begin_episode_survives_a_crash_and_resume() {
             .chain([&digest.to_string()])
             .map(|l| one.call_line(l))
             .collect();
-        let (status, err) = one.finish();
+        let (status, err) = one.finish_without_more_output();
         assert!(status.success(), "{err}");
         assert!(
             expected.iter().all(|a| a.contains(r#""ok":true"#)),
@@ -1001,7 +932,7 @@ fn an_acknowledged_begin_episode_survives_a_crash_and_resume() {
                     .chain([&digest.to_string()])
                     .map(|l| second.call_line(l)),
             );
-            let (status, err) = second.finish();
+            let (status, err) = second.finish_without_more_output();
             assert!(status.success(), "{what}: {err}");
             assert_eq!(got.len(), expected.len());
             for (i, (g, e)) in got.iter().zip(&expected).enumerate() {

@@ -12,15 +12,13 @@
 //! bridge with a fatal `link` answer within the link's deadline, never a
 //! hang.
 
-use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdin, Command, Stdio};
-use std::sync::mpsc;
-use std::sync::{Arc, Mutex};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use cgpi_host::bridge::{self, Session};
 use cgpi_host::link::{LinkOptions, LinkStats};
+use cgpi_tests::bridge_process::BridgeProcess;
 use cgpi_tests::client::Client;
 use cgpi_tests::faults::Rng;
 use cgpi_tests::relay::Relay;
@@ -32,6 +30,9 @@ const STEPS: usize = 1400;
 /// The bridge dies with the decision of this step pending (not an episode's
 /// first step: the client's pending request is then a `decide`).
 const KILL_AT: usize = 710;
+/// Far beyond what a request needs (the link's deadline is 10 s per
+/// request; a reboot's recovery makes a few hundred): only a hang gets here.
+const ANSWER: Duration = Duration::from_secs(300);
 
 /// The uninterrupted, fault-free session on the in-process device.
 fn reference() -> &'static (Vec<String>, String) {
@@ -65,102 +66,6 @@ fn write_config_file(path: &Path) {
         "delta_a = 0.05\ndelta_kl = 0.08\nwarmup = 3\n[optimizer]\nkind = \"adam\"\nlr = 0.05\nbeta1 = 0.9\nbeta2 = 0.999\neps = 1e-8\n",
     )
     .unwrap();
-}
-
-/// `cgpi bridge` as a process: its stdin, its stdout lines and its stderr.
-struct BridgeProcess {
-    child: Child,
-    stdin: Option<ChildStdin>,
-    lines: mpsc::Receiver<String>,
-    stderr: Arc<Mutex<String>>,
-}
-
-impl BridgeProcess {
-    fn spawn(args: &[&str]) -> BridgeProcess {
-        let mut child = Command::new(cgpi_tests::cgpi_bin())
-            .args(args)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("run cgpi");
-        let stdout = child.stdout.take().unwrap();
-        let stderr = child.stderr.take().unwrap();
-        let (tx, lines) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
-        let text = Arc::new(Mutex::new(String::new()));
-        let sink = text.clone();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                let mut s = sink.lock().unwrap();
-                s.push_str(&line);
-                s.push('\n');
-            }
-        });
-        BridgeProcess {
-            stdin: child.stdin.take(),
-            child,
-            lines,
-            stderr: text,
-        }
-    }
-
-    fn send(&mut self, line: &str) {
-        let stdin = self.stdin.as_mut().unwrap();
-        writeln!(stdin, "{line}")
-            .and_then(|()| stdin.flush())
-            .expect("write to the bridge");
-    }
-
-    /// The next answer line, within `within` (panics with stderr otherwise).
-    fn recv(&mut self, within: Duration, what: &str) -> String {
-        match self.lines.recv_timeout(within) {
-            Ok(l) => l,
-            Err(e) => {
-                let _ = self.child.kill();
-                panic!(
-                    "no answer to {what} within {within:?} ({e:?}); stderr:\n{}",
-                    self.stderr.lock().unwrap()
-                );
-            }
-        }
-    }
-
-    fn call(&mut self, line: &str) -> String {
-        self.send(line);
-        // Far beyond what a request needs (the link's deadline is 10 s per
-        // request; a reboot's recovery makes a few hundred): only a hang
-        // gets here.
-        self.recv(Duration::from_secs(300), line)
-    }
-
-    /// Kills the process (SIGKILL, no chance to clean up).
-    fn kill(mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-
-    /// Closes stdin; the exit status and stderr.
-    fn finish(mut self) -> (std::process::ExitStatus, String) {
-        drop(self.stdin.take());
-        let status = self.child.wait().unwrap();
-        std::thread::sleep(Duration::from_millis(50));
-        let err = self.stderr.lock().unwrap().clone();
-        (status, err)
-    }
-}
-
-impl Drop for BridgeProcess {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
 }
 
 fn link_stats(stats_line: &str) -> LinkStats {
@@ -210,10 +115,10 @@ fn session_over_a_faulty_pty(p_byte: f64, seed: u64) {
             // before its observe; started again with --resume, it gets the
             // same decide again (BRIDGE.md).
             let before = client.clone();
-            let line = bridge.call(&client.request());
+            let line = bridge.call_within(&client.request(), ANSWER);
             client.answer(&line);
-            stats_lines.push(bridge.call(r#"{"op":"stats"}"#));
-            stderr_before = serving(&bridge.stderr.lock().unwrap()).to_string();
+            stats_lines.push(bridge.call_within(r#"{"op":"stats"}"#, ANSWER));
+            stderr_before = serving(&bridge.stderr()).to_string();
             bridge.kill();
             client = before;
             resumed = true;
@@ -226,16 +131,16 @@ fn session_over_a_faulty_pty(p_byte: f64, seed: u64) {
             bridge.send(&request);
             std::thread::sleep(Duration::from_millis(rng.below(4)));
             qemu.system_reset().unwrap();
-            bridge.recv(Duration::from_secs(300), &request)
+            bridge.recv(ANSWER, &request)
         } else {
-            bridge.call(&request)
+            bridge.call_within(&request, ANSWER)
         };
         sent += 1;
         client.answer(&line);
         answers.push(line);
     }
-    let digest = bridge.call(r#"{"op":"digest"}"#);
-    stats_lines.push(bridge.call(r#"{"op":"stats"}"#));
+    let digest = bridge.call_within(r#"{"op":"digest"}"#, ANSWER);
+    stats_lines.push(bridge.call_within(r#"{"op":"stats"}"#, ANSWER));
     let (status, stderr) = bridge.finish();
     assert!(status.success(), "{status:?}\n{stderr}");
     assert!(resets.is_empty(), "resets not applied: {resets:?}");
@@ -310,7 +215,7 @@ fn replay_on_the_device_over_a_faulty_pty_is_identical() {
 /// Drives `bridge` for `steps` steps.
 fn drive(bridge: &mut BridgeProcess, client: &mut Client, steps: usize) {
     while client.step < steps {
-        let line = bridge.call(&client.request());
+        let line = bridge.call_within(&client.request(), ANSWER);
         client.answer(&line);
     }
 }
