@@ -5,7 +5,16 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
-step() { printf '\n==> %s\n' "$*"; }
+# Each step's wall time is printed when the next one starts, and all of them
+# at the end: CI keeps a run's log, so a slow step is found from it.
+step_names=(); step_secs=(); step_t0=$SECONDS
+step_done() {
+  if [ ${#step_names[@]} -gt 0 ]; then
+    step_secs+=($((SECONDS - step_t0)))
+    printf '(%d s)\n' "${step_secs[-1]}"
+  fi
+}
+step() { step_done; step_names+=("$*"); step_t0=$SECONDS; printf '\n==> %s\n' "$*"; }
 # A build tree no later step reads is removed under CI (a clean clone, one
 # run): the whole run otherwise peaks at about 17 GB (torch's venv alone is
 # several), and a full disk once failed a CI run. Locally it is kept, as a
@@ -169,3 +178,6 @@ target/debug/cgpi replay target/py-example.cgpilog --check
 echo "python step: $((SECONDS - py_start)) s"
 step "disk used by the build trees this run kept"
 du -sh target cgpi-fw/target 2>/dev/null || true
+step_done
+printf '\n==> wall time per step (total %d s)\n' "$SECONDS"
+for i in "${!step_names[@]}"; do printf '%6d s  %s\n' "${step_secs[$i]}" "${step_names[$i]:0:90}"; done
