@@ -26,7 +26,7 @@
 //! | `/cgpi/decision` | `cgpi.Decision` | every step | `begin_episode`, `candidates`, `scores` (absent without outputs) |
 //! | `/cgpi/update` | `cgpi.Update` | every step | `action`, `grounded` (absent after STOP), `report` (absent without outputs) |
 //! | `/cgpi/oracle` | `cgpi.Oracle` | steps with oracle fields | `progress`, `distance_to_goal` |
-//! | `/cgpi/counters` | `cgpi.Counters` | every step | running counts from the log's first step: `episodes_begun`, `decisions`, `observations` (steps with a report), `proposals`, `retained`, `inserted`, `skipped` and `rolled_back` by reason (snake-case keys, as the JSON reasons) |
+//! | `/cgpi/counters` | `cgpi.Counters` | every step | running counts from the log's first step: `episodes_begun`, `decisions`, `observations` (steps with a report), `proposals`, `retained`, `inserted`, `skipped` and `rolled_back` by reason (snake-case keys, as the JSON reasons), and the health counts `saturated_steps` (reports whose `saturated` equals the step's candidates) and `no_op_retains` (reports with `no_op`), as the core's `Counters` |
 //!
 //! The log's header is the file's metadata record `cgpi-step-log`: one key
 //! per field of the JSON header line (`format`, `version`, `dims`, `config`,
@@ -135,6 +135,8 @@ struct Counts {
     proposals: u64,
     retained: u64,
     inserted: u64,
+    saturated_steps: u64,
+    no_op_retains: u64,
     skipped: BTreeMap<String, u64>,
     rolled_back: BTreeMap<String, u64>,
 }
@@ -148,13 +150,16 @@ impl Counts {
             proposals: 0,
             retained: 0,
             inserted: 0,
+            saturated_steps: 0,
+            no_op_retains: 0,
             skipped: skip_names().into_iter().map(|n| (n, 0)).collect(),
             rolled_back: rollback_names().into_iter().map(|n| (n, 0)).collect(),
         }
     }
 
-    /// Counts one step's JSON report (`None` without outputs).
-    fn add(&mut self, report: Option<&Value>) -> Result<(), String> {
+    /// Counts one step's JSON report (`None` without outputs) of a step of
+    /// `candidates` candidates (the core's `Counters::record`).
+    fn add(&mut self, report: Option<&Value>, candidates: usize) -> Result<(), String> {
         self.decisions += 1;
         let Some(r) = report else { return Ok(()) };
         self.observations += 1;
@@ -179,6 +184,13 @@ impl Counts {
         if r.get("inserted").and_then(Value::as_bool) == Some(true) {
             self.inserted += 1;
         }
+        let saturated = r.get("saturated").and_then(Value::as_u64);
+        if saturated == Some(candidates as u64) {
+            self.saturated_steps += 1;
+        }
+        if r.get("no_op").and_then(Value::as_bool) == Some(true) {
+            self.no_op_retains += 1;
+        }
         Ok(())
     }
 
@@ -192,6 +204,8 @@ impl Counts {
             "proposals": self.proposals,
             "retained": self.retained,
             "inserted": self.inserted,
+            "saturated_steps": self.saturated_steps,
+            "no_op_retains": self.no_op_retains,
             "skipped": self.skipped,
             "rolled_back": self.rolled_back,
         })
@@ -245,8 +259,12 @@ pub fn messages(log: &StepLog) -> Result<Vec<McapMessage>, String> {
         if begins {
             out.push(msg(EPISODE, at, json!({"step": i, "episode": episode})));
         }
+        let candidates = step
+            .get("candidates")
+            .and_then(Value::as_array)
+            .map_or(0, Vec::len);
         counts
-            .add(step.get("report").filter(|r| !r.is_null()))
+            .add(step.get("report").filter(|r| !r.is_null()), candidates)
             .map_err(|e| format!("step {i}: {e}"))?;
         let oracle = step.remove("oracle").filter(|o| !o.is_null());
         let decision = pick(
@@ -477,6 +495,14 @@ pub fn schema(topic: &str) -> Option<Value> {
                     "inserted",
                     integer("reports that entered the verification memory"),
                 ),
+                (
+                    "saturated_steps",
+                    integer("health: reports whose every candidate's residual is saturated"),
+                ),
+                (
+                    "no_op_retains",
+                    integer("health: retained reports that moved no probability"),
+                ),
                 ("skipped", counts_by(skip_names(), "skips by reason")),
                 (
                     "rolled_back",
@@ -492,6 +518,8 @@ pub fn schema(topic: &str) -> Option<Value> {
                 "proposals",
                 "retained",
                 "inserted",
+                "saturated_steps",
+                "no_op_retains",
                 "skipped",
                 "rolled_back",
             ],

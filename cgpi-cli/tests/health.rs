@@ -1,7 +1,7 @@
 //! Health diagnostics end to end (issue 21, `docs/METHOD.md` §6): a step
 //! log of an adapter driven into saturation is flagged by `cgpi inspect`
-//! (text and JSON) and by `cgpi report` (a banner, in headless Chromium's
-//! DOM); a healthy demo log is not. The log is recorded in process, so the
+//! (text and JSON), by `cgpi report` (a banner, in headless Chromium's
+//! DOM) and in `cgpi export --mcap`'s counters; a healthy demo log is not. The log is recorded in process, so the
 //! counters the adapter kept are compared with what the tools read back.
 
 mod common;
@@ -162,6 +162,27 @@ fn a_saturated_run_is_flagged_by_the_counters_inspect_and_the_report() {
         "{dom}"
     );
     assert!(dom.contains("id=\"metric-sat\"") && dom.contains("id=\"metric-noop\""));
+
+    // `cgpi export --mcap`: the last `/cgpi/counters` message holds the
+    // adapter's health counts.
+    let mcap = base.join("saturated.mcap");
+    ok(&cgpi(&[
+        "export",
+        log.to_str().unwrap(),
+        "--mcap",
+        mcap.to_str().unwrap(),
+    ]));
+    let bytes = std::fs::read(&mcap).unwrap();
+    let last = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .filter(|m| m.channel.topic == "/cgpi/counters")
+        .last()
+        .expect("a counters message");
+    let last: serde_json::Value = serde_json::from_slice(&last.data).unwrap();
+    assert_eq!(last["saturated_steps"], u64::from(counters.saturated_steps));
+    assert_eq!(last["no_op_retains"], u64::from(counters.no_op_retains));
+    assert_eq!(last["retained"], u64::from(counters.retained));
     let _ = std::fs::remove_dir_all(&base);
 }
 

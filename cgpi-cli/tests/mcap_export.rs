@@ -143,6 +143,13 @@ fn expected(lines: &[Value]) -> Vec<(String, u64, u32, Value)> {
             if r["inserted"] == json!(true) {
                 *counts.entry("inserted").or_default() += 1;
             }
+            // Health: every candidate saturated; a retain that moved nothing.
+            if r["saturated"] == json!(line["candidates"].as_array().unwrap().len()) {
+                *counts.entry("saturated_steps").or_default() += 1;
+            }
+            if r["no_op"] == json!(true) {
+                *counts.entry("no_op_retains").or_default() += 1;
+            }
         }
         let c = |k: &str| counts.get(k).copied().unwrap_or(0);
         out.push((
@@ -153,6 +160,7 @@ fn expected(lines: &[Value]) -> Vec<(String, u64, u32, Value)> {
                 "step": i, "episode": episodes, "episodes_begun": episodes,
                 "decisions": c("decisions"), "observations": c("observations"),
                 "proposals": c("proposals"), "retained": c("retained"), "inserted": c("inserted"),
+                "saturated_steps": c("saturated_steps"), "no_op_retains": c("no_op_retains"),
                 "skipped": skipped, "rolled_back": rolled,
             }),
         ));

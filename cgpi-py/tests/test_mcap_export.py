@@ -44,7 +44,8 @@ def expected(header, steps):
     """(topic, log time, sequence, body) of every message, in file order."""
     out = []
     episodes = 0
-    c = dict(decisions=0, observations=0, proposals=0, retained=0, inserted=0)
+    c = dict(decisions=0, observations=0, proposals=0, retained=0, inserted=0,
+             saturated_steps=0, no_op_retains=0)
     skipped = {k: 0 for k in SKIPS}
     rolled = {k: 0 for k in ROLLBACKS}
     for i, s in enumerate(steps):
@@ -74,6 +75,9 @@ def expected(header, steps):
                 assert r["outcome"] == "skipped"
                 skipped[r["reason"]] += 1
             c["inserted"] += bool(r["inserted"])
+            # Health: every candidate saturated; a retain that moved nothing.
+            c["saturated_steps"] += r["saturated"] == len(s["candidates"])
+            c["no_op_retains"] += bool(r["no_op"])
         out.append(("/cgpi/counters", t + OBSERVE_NS, i, {
             "step": i, "episode": episodes, "episodes_begun": episodes, **c,
             "skipped": dict(skipped), "rolled_back": dict(rolled),
