@@ -25,7 +25,13 @@ common=(-Z build-std --target "$target")
 
 # Release throughout: the code the robot runs, one std build for all, and
 # tests that finish under emulation (cgpi-core's math.rs sweeps the f32 range).
-"${cargo[@]}" build "${common[@]}" --release -p cgpi-cli --bin cgpi
+# Without debug line tables (the workspace's release profile keeps them for
+# profiling on the desk): this tree is built once, nobody profiles it here,
+# and they cost build time under CI's two cores.
+export CARGO_PROFILE_RELEASE_DEBUG=0
+# `cgpi` as the robot's computer runs it: without the `simulator` feature
+# (the bridge, replay, inspect and export; no simulated worlds or plots).
+"${cargo[@]}" build "${common[@]}" --release -p cgpi-cli --no-default-features --bin cgpi
 "${cargo[@]}" test "${common[@]}" --release -p cgpi-core --lib --tests
 "${cargo[@]}" test "${common[@]}" --release -p cgpi-tests --test golden
 bin="target/$target/release/cgpi"

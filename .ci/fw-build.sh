@@ -3,6 +3,8 @@
 # with whichever toolchain this machine has:
 #
 #   .ci/fw-build.sh core              no_std build of cgpi-core (the library alone)
+#   .ci/fw-build.sh core-check        the same as `cargo check` (no code generation:
+#                                     what CI runs; the images build the code)
 #   .ci/fw-build.sh fw [cargo args]   the firmware crate (cgpi-fw), e.g. --release
 #   .ci/fw-build.sh fw-rustc [args]   `cargo rustc` on the firmware; $FW_RUSTC_FLAGS
 #                                     reach the final crate only (.ci/panic-never.sh)
@@ -80,10 +82,11 @@ tail=()
 
 case "$what" in
   core) dir="$root"; args=(build -p cgpi-core --target "$target" "${cpu_flags[@]}" "$@") ;;
+  core-check) dir="$root"; args=(check -p cgpi-core --target "$target" "${cpu_flags[@]}" "$@") ;;
   fw)   dir="$root/cgpi-fw"; args=(build --target "$target" "${cpu_flags[@]}" "$@") ;;
   fw-rustc)  dir="$root/cgpi-fw"; args=(rustc --target "$target" "${cpu_flags[@]}" "$@") ;;
   fw-clippy) dir="$root/cgpi-fw"; args=(clippy --target "$target" "${cpu_flags[@]}" "$@") ;;
-  *) echo "usage: $0 core|fw|fw-rustc|fw-clippy [cargo args]" >&2; exit 2 ;;
+  *) echo "usage: $0 core|core-check|fw|fw-rustc|fw-clippy [cargo args]" >&2; exit 2 ;;
 esac
 
 if command -v rustup >/dev/null 2>&1 && rustup target list --installed 2>/dev/null | grep -x "$target" >/dev/null; then

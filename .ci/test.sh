@@ -46,8 +46,10 @@ done
 step "docs build without warnings"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet
 
-step "no_std build of cgpi-core for thumbv7em-none-eabihf"
-bash .ci/fw-build.sh core --release >/dev/null
+# `cargo check`: the library alone, without the firmware's features, has no
+# std path; the firmware images below generate its code for every target.
+step "no_std check of cgpi-core for thumbv7em-none-eabihf (the library alone)"
+bash .ci/fw-build.sh core-check --release >/dev/null
 
 step "panic-never: no panic path survives optimisation in the firmware (every board, and the reference profile)"
 bash .ci/panic-never.sh board-qemu
@@ -83,7 +85,9 @@ cargo test --workspace
 # that may use AVX2 and FMA (x86-64-v3), where the processor has them.
 if grep -qw avx2 /proc/cpuinfo && grep -qw fma /proc/cpuinfo; then cpu=x86-64-v3; else cpu=x86-64-v2; fi
 step "golden fixtures, bit for bit, from a release build for -C target-cpu=$cpu"
-RUSTFLAGS="-C target-cpu=$cpu" cargo test --release -p cgpi-tests --test golden --target-dir "target/$cpu"
+# Its own tree, built once: without the release profile's line tables.
+RUSTFLAGS="-C target-cpu=$cpu" CARGO_PROFILE_RELEASE_DEBUG=0 \
+  cargo test --release -p cgpi-tests --test golden --target-dir "target/$cpu"
 drop "target/$cpu"
 
 # The default build (baseline x86-64) picks its kernels at run time
@@ -122,7 +126,9 @@ python3 -m venv "$venv"
 "$venv/bin/python" -m pip install --quiet --upgrade pip
 # mcap and jsonschema: the independent MCAP reader and JSON Schema validator
 # of test_mcap_export.py (cgpi export --mcap).
+t=$SECONDS
 "$venv/bin/python" -m pip install --quiet ./cgpi-py pytest mcap jsonschema
+echo "pip install ./cgpi-py (and pytest, mcap, jsonschema): $((SECONDS - t)) s"
 # `cgpi` on the PATH from that install alone (the console script
 # `cgpi._cli:main`): the README's Python section runs `cgpi replay LOG
 # --check` right after it. tests/test_console_script.py checks the rest.
@@ -143,7 +149,9 @@ echo "pandas, mypy, torch installed in $((SECONDS - tools_start)) s"
 # One wheel for every CPython >= 3.9 (pyo3's abi3-py39): the wheel pip
 # builds from ./cgpi-py (the same build as the install above) must say so.
 rm -rf target/py-wheel
+t=$SECONDS
 "$venv/bin/python" -m pip wheel --quiet --no-deps ./cgpi-py -w target/py-wheel
+echo "pip wheel ./cgpi-py: $((SECONDS - t)) s"
 wheel=$(ls target/py-wheel/cgpi-*.whl)
 case "$(basename "$wheel")" in
   *-cp39-abi3-*) echo "wheel: $(basename "$wheel")" ;;
