@@ -20,6 +20,17 @@ step() { step_done; step_names+=("$*"); step_t0=$SECONDS; printf '\n==> %s\n' "$
 # several), and a full disk once failed a CI run. Locally it is kept, as a
 # cache for the next run.
 drop() { if [ "${CI:-}" = true ]; then echo "CI: removing $* ($(du -sh "$@" 2>/dev/null | cut -f1 | tr '\n' ' '))"; rm -rf "$@"; fi; }
+# Under CI (a clean clone, each tree built once), host builds carry less
+# debug information: line tables only in debug builds (a backtrace keeps its
+# lines), none in the release builds of the golden runs and the wheel. That
+# cuts compile and link time on CI's two cores; the code is the same.
+# Locally the Cargo.toml profiles stand, so this suite and a hand-run
+# `cargo test` share their artifacts. The firmware keeps its own profile.
+rel=()
+if [ "${CI:-}" = true ]; then
+  export CARGO_PROFILE_DEV_DEBUG=line-tables-only
+  rel=(env CARGO_PROFILE_RELEASE_DEBUG=0)
+fi
 
 step "setup"
 bash .ci/setup.sh
@@ -98,9 +109,9 @@ drop "target/$cpu"
 # before dispatch.
 step "golden fixtures, bit for bit, from the default release build on both code paths (run-time choice, then CGPI_ISA=baseline)"
 grep -qw avx2 /proc/cpuinfo || echo "note: no AVX2 here, both runs take the baseline path"
-cargo test --release -p cgpi-tests --test golden
-CGPI_ISA=baseline cargo test --release -p cgpi-tests --test golden
-cargo test --release -p cgpi-core --test isa
+"${rel[@]}" cargo test --release -p cgpi-tests --test golden
+CGPI_ISA=baseline "${rel[@]}" cargo test --release -p cgpi-tests --test golden
+"${rel[@]}" cargo test --release -p cgpi-core --test isa
 
 step "AArch64 Linux host (the robot's perception computer): cgpi-core's tests, the golden fixtures and cgpi replay --check under qemu-aarch64"
 bash .ci/aarch64.sh
@@ -127,7 +138,7 @@ python3 -m venv "$venv"
 # mcap and jsonschema: the independent MCAP reader and JSON Schema validator
 # of test_mcap_export.py (cgpi export --mcap).
 t=$SECONDS
-"$venv/bin/python" -m pip install --quiet ./cgpi-py pytest mcap jsonschema
+"${rel[@]}" "$venv/bin/python" -m pip install --quiet ./cgpi-py pytest mcap jsonschema
 echo "pip install ./cgpi-py (and pytest, mcap, jsonschema): $((SECONDS - t)) s"
 # `cgpi` on the PATH from that install alone (the console script
 # `cgpi._cli:main`): the README's Python section runs `cgpi replay LOG
@@ -150,7 +161,7 @@ echo "pandas, mypy, torch installed in $((SECONDS - tools_start)) s"
 # builds from ./cgpi-py (the same build as the install above) must say so.
 rm -rf target/py-wheel
 t=$SECONDS
-"$venv/bin/python" -m pip wheel --quiet --no-deps ./cgpi-py -w target/py-wheel
+"${rel[@]}" "$venv/bin/python" -m pip wheel --quiet --no-deps ./cgpi-py -w target/py-wheel
 echo "pip wheel ./cgpi-py: $((SECONDS - t)) s"
 wheel=$(ls target/py-wheel/cgpi-*.whl)
 case "$(basename "$wheel")" in
