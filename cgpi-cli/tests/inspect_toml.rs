@@ -17,7 +17,7 @@ use cgpi_host::engine::Recorder;
 use cgpi_log::json::snake_name;
 
 fn log_with(config: Config, name: &str) -> PathBuf {
-    let path = std::env::temp_dir().join(format!(
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!(
         "cgpi-inspect-{name}-{}.cgpilog",
         std::process::id()
     ));

@@ -12,7 +12,8 @@ fn cgpi(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn demo_writes_a_replayable_log_a_summary_and_plots() {
-    let dir = std::env::temp_dir().join(format!("cgpi-demo-test-{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("cgpi-demo-test-{}", std::process::id()));
     let o = cgpi(&[
         "demo",
         "--episodes",
@@ -89,7 +90,8 @@ fn eval_runs_on_matterport_format_files_and_reports_json() {
 
 #[test]
 fn a_zero_episode_count_is_an_error_not_a_panic() {
-    let dir = std::env::temp_dir().join(format!("cgpi-demo-empty-{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("cgpi-demo-empty-{}", std::process::id()));
     for args in [
         vec!["demo", "--episodes", "0", "--out", dir.to_str().unwrap()],
         vec!["eval", "--count", "0"],
@@ -190,7 +192,8 @@ fn calibrate_reports_targets_measurements_and_parameters() {
 
 #[test]
 fn map_writes_a_figure_and_every_cell() {
-    let dir = std::env::temp_dir().join(format!("cgpi-map-test-{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("cgpi-map-test-{}", std::process::id()));
     let o = cgpi(&[
         "map",
         "--premises",

@@ -64,7 +64,8 @@ const LOOP_EXIT: u32 = 0x66;
 #[test]
 fn the_hand_counted_loop_costs_what_the_tables_say() {
     cgpi_tests::qemu_available().unwrap_or_else(|e| panic!("{e}"));
-    let dir = std::env::temp_dir().join(format!("cgpi-cycles-{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("cgpi-cycles-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let image = dir.join("loop.bin");
     std::fs::write(&image, LOOP).unwrap();

@@ -10,9 +10,14 @@ vision-language navigation backbone, adapted at test time without reward.
   ``cgpi replay --check`` reproduces bit for bit, read back as arrays.
 * :func:`evidence_stats`: the evidence statistics ``mu``, ``sigma`` of a
   source-domain step log (docs/METHOD.md §11.5).
+* :func:`method_guide`: the path of the method guide, ``docs/METHOD.md`` of
+  the repository, which the package carries as ``cgpi/METHOD.md``: every
+  ``docs/METHOD.md §N`` in these docstrings is a section of it.
 
 Errors are :mod:`cgpi.errors` exceptions naming the offending field.
 """
+
+from pathlib import Path
 
 from . import errors
 from ._cgpi import (
@@ -53,6 +58,7 @@ __all__ = [
     "read_step_log",
     "evidence_stats",
     "EvidenceStats",
+    "method_guide",
     "errors",
     "CgpiError",
     "InputError",
@@ -68,3 +74,11 @@ __all__ = [
     "NO_OP_BOUND",
     "__version__",
 ]
+
+
+def method_guide() -> Path:
+    """The method guide this package carries (``docs/METHOD.md`` of the
+    repository, installed as ``cgpi/METHOD.md``): the method as implemented,
+    its equations and symbols, the evidence guide for perception stacks and
+    the numerics version. Open it with any Markdown viewer."""
+    return Path(__file__).resolve().with_name("METHOD.md")
