@@ -28,7 +28,7 @@ common=(-Z build-std --target "$target")
 # Without debug line tables (the workspace's release profile keeps them for
 # profiling on the desk): this tree is built once, nobody profiles it here,
 # and they cost build time under CI's two cores.
-export CARGO_PROFILE_RELEASE_DEBUG=0
+export CARGO_PROFILE_RELEASE_DEBUG=false
 # `cgpi` as the robot's computer runs it: without the `simulator` feature
 # (the bridge, replay, inspect and export; no simulated worlds or plots).
 "${cargo[@]}" build "${common[@]}" --release -p cgpi-cli --no-default-features --bin cgpi

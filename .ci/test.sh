@@ -20,16 +20,17 @@ step() { step_done; step_names+=("$*"); step_t0=$SECONDS; printf '\n==> %s\n' "$
 # several), and a full disk once failed a CI run. Locally it is kept, as a
 # cache for the next run.
 drop() { if [ "${CI:-}" = true ]; then echo "CI: removing $* ($(du -sh "$@" 2>/dev/null | cut -f1 | tr '\n' ' '))"; rm -rf "$@"; fi; }
-# Under CI (a clean clone, each tree built once), host builds carry less
-# debug information: line tables only in debug builds (a backtrace keeps its
-# lines), none in the release builds of the golden runs and the wheel. That
-# cuts compile and link time on CI's two cores; the code is the same.
+# Under CI (a clean clone, each tree built once) builds carry less debug
+# information: line tables only in debug builds (a backtrace keeps its
+# lines), none in release builds (the firmware images and their panic-never
+# links, the golden runs, the wheel). Debug information changes no code, no
+# section size and no symbol; it cost most of the time of the fat-LTO
+# firmware links on CI's two cores (a run spent 24 min in the panic-never
+# step). .ci/panic-never.sh turns it back on to name a surviving panic.
 # Locally the Cargo.toml profiles stand, so this suite and a hand-run
-# `cargo test` share their artifacts. The firmware keeps its own profile.
-rel=()
+# `cargo test` share their artifacts.
 if [ "${CI:-}" = true ]; then
-  export CARGO_PROFILE_DEV_DEBUG=line-tables-only
-  rel=(env CARGO_PROFILE_RELEASE_DEBUG=0)
+  export CARGO_PROFILE_DEV_DEBUG=line-tables-only CARGO_PROFILE_RELEASE_DEBUG=false
 fi
 
 step "setup"
@@ -96,9 +97,7 @@ cargo test --workspace
 # that may use AVX2 and FMA (x86-64-v3), where the processor has them.
 if grep -qw avx2 /proc/cpuinfo && grep -qw fma /proc/cpuinfo; then cpu=x86-64-v3; else cpu=x86-64-v2; fi
 step "golden fixtures, bit for bit, from a release build for -C target-cpu=$cpu"
-# Its own tree, built once: without the release profile's line tables.
-RUSTFLAGS="-C target-cpu=$cpu" CARGO_PROFILE_RELEASE_DEBUG=0 \
-  cargo test --release -p cgpi-tests --test golden --target-dir "target/$cpu"
+RUSTFLAGS="-C target-cpu=$cpu" cargo test --release -p cgpi-tests --test golden --target-dir "target/$cpu"
 drop "target/$cpu"
 
 # The default build (baseline x86-64) picks its kernels at run time
@@ -109,9 +108,9 @@ drop "target/$cpu"
 # before dispatch.
 step "golden fixtures, bit for bit, from the default release build on both code paths (run-time choice, then CGPI_ISA=baseline)"
 grep -qw avx2 /proc/cpuinfo || echo "note: no AVX2 here, both runs take the baseline path"
-"${rel[@]}" cargo test --release -p cgpi-tests --test golden
-CGPI_ISA=baseline "${rel[@]}" cargo test --release -p cgpi-tests --test golden
-"${rel[@]}" cargo test --release -p cgpi-core --test isa
+cargo test --release -p cgpi-tests --test golden
+CGPI_ISA=baseline cargo test --release -p cgpi-tests --test golden
+cargo test --release -p cgpi-core --test isa
 
 step "AArch64 Linux host (the robot's perception computer): cgpi-core's tests, the golden fixtures and cgpi replay --check under qemu-aarch64"
 bash .ci/aarch64.sh
@@ -138,7 +137,7 @@ python3 -m venv "$venv"
 # mcap and jsonschema: the independent MCAP reader and JSON Schema validator
 # of test_mcap_export.py (cgpi export --mcap).
 t=$SECONDS
-"${rel[@]}" "$venv/bin/python" -m pip install --quiet ./cgpi-py pytest mcap jsonschema
+"$venv/bin/python" -m pip install --quiet ./cgpi-py pytest mcap jsonschema
 echo "pip install ./cgpi-py (and pytest, mcap, jsonschema): $((SECONDS - t)) s"
 # `cgpi` on the PATH from that install alone (the console script
 # `cgpi._cli:main`): the README's Python section runs `cgpi replay LOG
@@ -161,7 +160,7 @@ echo "pandas, mypy, torch installed in $((SECONDS - tools_start)) s"
 # builds from ./cgpi-py (the same build as the install above) must say so.
 rm -rf target/py-wheel
 t=$SECONDS
-"${rel[@]}" "$venv/bin/python" -m pip wheel --quiet --no-deps ./cgpi-py -w target/py-wheel
+"$venv/bin/python" -m pip wheel --quiet --no-deps ./cgpi-py -w target/py-wheel
 echo "pip wheel ./cgpi-py: $((SECONDS - t)) s"
 wheel=$(ls target/py-wheel/cgpi-*.whl)
 case "$(basename "$wheel")" in
