@@ -27,7 +27,8 @@ common=(-Z build-std --target "$target")
 # tests that finish under emulation (cgpi-core's math.rs sweeps the f32 range).
 # Without debug line tables (the workspace's release profile keeps them for
 # profiling on the desk): this tree is built once, nobody profiles it here,
-# and they cost build time under CI's two cores.
+# and they cost build time under CI's two cores. This script is the
+# documented AArch64 build, so what it tests is what it builds.
 export CARGO_PROFILE_RELEASE_DEBUG=false
 # `cgpi` as the robot's computer runs it: without the `simulator` feature
 # (the bridge, replay, inspect and export; no simulated worlds or plots).

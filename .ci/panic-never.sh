@@ -32,7 +32,7 @@ fi
 echo "panic-never ($board): FAILED: the firmware does not link, a panic path survives optimisation" >&2
 grep -m 5 "cgpi_fw_panic_never" "$log" >&2 || true
 # Name every site: link again, keeping the binary despite the undefined symbol.
-# With debug information (CI builds without it) for llvm-addr2line.
+# With debug information (whatever the environment says) for llvm-addr2line.
 CARGO_PROFILE_RELEASE_DEBUG=true FW_RUSTC_FLAGS="-C link-arg=--noinhibit-exec" build || true
 tdir=$(tail -n 1 "$log")
 bin="$tdir/release/cgpi-fw"

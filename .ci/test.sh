@@ -20,17 +20,18 @@ step() { step_done; step_names+=("$*"); step_t0=$SECONDS; printf '\n==> %s\n' "$
 # several), and a full disk once failed a CI run. Locally it is kept, as a
 # cache for the next run.
 drop() { if [ "${CI:-}" = true ]; then echo "CI: removing $* ($(du -sh "$@" 2>/dev/null | cut -f1 | tr '\n' ' '))"; rm -rf "$@"; fi; }
-# Under CI (a clean clone, each tree built once) builds carry less debug
-# information: line tables only in debug builds (a backtrace keeps its
-# lines), none in release builds (the firmware images and their panic-never
-# links, the golden runs, the wheel). Debug information changes no code, no
-# section size and no symbol; it cost most of the time of the fat-LTO
-# firmware links on CI's two cores (a run spent 24 min in the panic-never
-# step). .ci/panic-never.sh turns it back on to name a surviving panic.
-# Locally the Cargo.toml profiles stand, so this suite and a hand-run
-# `cargo test` share their artifacts.
+# Under CI (a clean clone, each tree built once) the debug builds of the
+# tests carry line tables only (a backtrace keeps its lines): less to compile
+# and link on CI's two cores. Release builds keep their profiles' debug
+# information: it is not only metadata. Built without it (CARGO_PROFILE_
+# RELEASE_DEBUG=false, one CI run) the M4F image's `text` came out 268 B
+# smaller (116 476 against 116 744 B) and the reference Nucleo image's 1 728 B,
+# with the same digests: the images CI tests are the ones the profiles ship.
+# Only the trees that are variants anyway go without it (the x86-64-v3 one
+# here, the AArch64 one in .ci/aarch64.sh). Locally the Cargo.toml profiles
+# stand, so this suite and a hand-run `cargo test` share their artifacts.
 if [ "${CI:-}" = true ]; then
-  export CARGO_PROFILE_DEV_DEBUG=line-tables-only CARGO_PROFILE_RELEASE_DEBUG=false
+  export CARGO_PROFILE_DEV_DEBUG=line-tables-only
 fi
 
 step "setup"
@@ -97,7 +98,9 @@ cargo test --workspace
 # that may use AVX2 and FMA (x86-64-v3), where the processor has them.
 if grep -qw avx2 /proc/cpuinfo && grep -qw fma /proc/cpuinfo; then cpu=x86-64-v3; else cpu=x86-64-v2; fi
 step "golden fixtures, bit for bit, from a release build for -C target-cpu=$cpu"
-RUSTFLAGS="-C target-cpu=$cpu" cargo test --release -p cgpi-tests --test golden --target-dir "target/$cpu"
+# Its own tree, a code-generation variant built once: without line tables.
+RUSTFLAGS="-C target-cpu=$cpu" CARGO_PROFILE_RELEASE_DEBUG=false \
+  cargo test --release -p cgpi-tests --test golden --target-dir "target/$cpu"
 drop "target/$cpu"
 
 # The default build (baseline x86-64) picks its kernels at run time
