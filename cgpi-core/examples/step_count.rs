@@ -17,6 +17,8 @@
 //! per call (the minimum is the figure that survives a loaded machine).
 
 use cgpi_core::profile::ReferenceAdapter;
+use std::io::Write as _;
+
 use cgpi_core::{Candidate, Config, Outcome};
 
 const N: usize = 16;
@@ -116,12 +118,19 @@ fn main() {
         }
         let ((full_min, full_median), (decide_min, decide_median)) =
             (summary(full), summary(decide));
-        println!(
+        // A closed stdout (`| head -0`) ends the run quietly, not in a panic.
+        if writeln!(
+            std::io::stdout(),
             "{}: full step min {full_min:.2} us median {full_median:.2} us; decide min {decide_min:.3} us median {decide_median:.3} us",
             cgpi_core::isa::active().name()
-        );
+        )
+        .is_err()
+        {
+            return;
+        }
     }
-    println!(
+    let _ = writeln!(
+        std::io::stdout(),
         "{} {calls} full steps ({verified} verified), {calls} decides ({probs} probabilities); digest {:016x}",
         cgpi_core::isa::active().name(),
         last.digest()
