@@ -51,7 +51,8 @@ use cgpi_core::{RollbackReason, SkipReason};
 use serde_json::{json, Map, Value};
 
 use cgpi_log::json::{snake_name, HeaderLine, Numbered};
-use cgpi_log::StepLog;
+use cgpi_log::summary::Summary;
+use cgpi_log::{StepLog, StepRecord};
 
 /// Nanoseconds between the log times of two steps (0.1 s: 10 steps a second).
 pub const STEP_NS: u64 = 100_000_000;
@@ -116,98 +117,60 @@ fn rollback_names() -> Vec<String> {
     RollbackReason::ALL.iter().map(snake_name).collect()
 }
 
+const SKIPS: [SkipReason; 3] = [
+    SkipReason::Disabled,
+    SkipReason::WeakCredit,
+    SkipReason::Drifted,
+];
+
 fn skip_names() -> Vec<String> {
-    [
-        SkipReason::Disabled,
-        SkipReason::WeakCredit,
-        SkipReason::Drifted,
-    ]
-    .iter()
-    .map(snake_name)
-    .collect()
+    SKIPS.iter().map(snake_name).collect()
 }
 
-/// Running counts, from the JSON reports.
+/// Running counts: the outcomes and the health counts are
+/// [`Summary`](cgpi_log::summary::Summary)'s (the rules of `cgpi inspect`
+/// and of the core's `Counters`); the rest are the log's own.
+#[derive(Default)]
 struct Counts {
     episodes: u64,
     decisions: u64,
-    observations: u64,
-    proposals: u64,
-    retained: u64,
     inserted: u64,
-    saturated_steps: u64,
-    no_op_retains: u64,
-    skipped: BTreeMap<String, u64>,
-    rolled_back: BTreeMap<String, u64>,
+    summary: Summary,
 }
 
 impl Counts {
-    fn new() -> Self {
-        Counts {
-            episodes: 0,
-            decisions: 0,
-            observations: 0,
-            proposals: 0,
-            retained: 0,
-            inserted: 0,
-            saturated_steps: 0,
-            no_op_retains: 0,
-            skipped: skip_names().into_iter().map(|n| (n, 0)).collect(),
-            rolled_back: rollback_names().into_iter().map(|n| (n, 0)).collect(),
-        }
-    }
-
-    /// Counts one step's JSON report (`None` without outputs) of a step of
-    /// `candidates` candidates (the core's `Counters::record`).
-    fn add(&mut self, report: Option<&Value>, candidates: usize) -> Result<(), String> {
+    /// Counts one step.
+    fn add(&mut self, record: &StepRecord) {
         self.decisions += 1;
-        let Some(r) = report else { return Ok(()) };
-        self.observations += 1;
-        let reason = r.get("reason").and_then(Value::as_str).unwrap_or("");
-        let bump = |m: &mut BTreeMap<String, u64>, what: &str| {
-            m.get_mut(reason)
-                .map(|c| *c += 1)
-                .ok_or_else(|| format!("{what} reason {reason:?}"))
-        };
-        match r.get("outcome").and_then(Value::as_str) {
-            Some("retained") => {
-                self.proposals += 1;
-                self.retained += 1;
-            }
-            Some("rolled_back") => {
-                self.proposals += 1;
-                bump(&mut self.rolled_back, "rollback")?;
-            }
-            Some("skipped") => bump(&mut self.skipped, "skip")?,
-            other => return Err(format!("outcome {other:?}")),
+        if let Some(r) = &record.report {
+            self.summary.add(r, None, record.candidates.len());
+            self.inserted += u64::from(r.inserted);
         }
-        if r.get("inserted").and_then(Value::as_bool) == Some(true) {
-            self.inserted += 1;
-        }
-        let saturated = r.get("saturated").and_then(Value::as_u64);
-        if saturated == Some(candidates as u64) {
-            self.saturated_steps += 1;
-        }
-        if r.get("no_op").and_then(Value::as_bool) == Some(true) {
-            self.no_op_retains += 1;
-        }
-        Ok(())
     }
 
     fn body(&self, step: usize, episode: u64) -> Value {
+        let s = &self.summary;
+        let skipped: BTreeMap<String, u64> = SKIPS
+            .iter()
+            .map(|r| (snake_name(r), s.skipped[r.index()]))
+            .collect();
+        let rolled_back: BTreeMap<String, u64> = RollbackReason::ALL
+            .iter()
+            .map(|r| (snake_name(r), s.rolled_back[r.index()]))
+            .collect();
         json!({
             "step": step,
             "episode": episode,
             "episodes_begun": self.episodes,
             "decisions": self.decisions,
-            "observations": self.observations,
-            "proposals": self.proposals,
-            "retained": self.retained,
+            "observations": s.steps,
+            "proposals": s.proposals,
+            "retained": s.retained,
             "inserted": self.inserted,
-            "saturated_steps": self.saturated_steps,
-            "no_op_retains": self.no_op_retains,
-            "skipped": self.skipped,
-            "rolled_back": self.rolled_back,
+            "saturated_steps": s.saturated_steps,
+            "no_op_retains": s.no_op_retains,
+            "skipped": skipped,
+            "rolled_back": rolled_back,
         })
     }
 }
@@ -240,7 +203,7 @@ fn as_exported<T: serde::Serialize>(x: &T) -> Result<Value, String> {
 /// Every message of the log, in the order they are written.
 pub fn messages(log: &StepLog) -> Result<Vec<McapMessage>, String> {
     let mut out = Vec::new();
-    let mut counts = Counts::new();
+    let mut counts = Counts::default();
     for (i, record) in log.steps.iter().enumerate() {
         let at = (i as u64).wrapping_mul(STEP_NS);
         let seq = i as u32;
@@ -259,13 +222,7 @@ pub fn messages(log: &StepLog) -> Result<Vec<McapMessage>, String> {
         if begins {
             out.push(msg(EPISODE, at, json!({"step": i, "episode": episode})));
         }
-        let candidates = step
-            .get("candidates")
-            .and_then(Value::as_array)
-            .map_or(0, Vec::len);
-        counts
-            .add(step.get("report").filter(|r| !r.is_null()), candidates)
-            .map_err(|e| format!("step {i}: {e}"))?;
+        counts.add(record);
         let oracle = step.remove("oracle").filter(|o| !o.is_null());
         let decision = pick(
             &mut step,
