@@ -97,26 +97,13 @@ fn a_report_links_well_formed_figures_of_every_diagnostic() {
 fn the_report_renders_in_headless_chromium() {
     let (base, out) = report_of_a_demo("chromium");
     let png = base.join("page.png");
-    let shot = Command::new("chromium")
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            "--no-first-run",
-            &format!("--user-data-dir={}", base.join("profile").display()),
+    common::chromium(
+        &base,
+        &[
             "--window-size=900,2900",
             &format!("--screenshot={}", png.display()),
             &format!("file://{}", out.join("index.html").display()),
-        ])
-        .output()
-        .expect("chromium is installed by .ci/setup.sh");
-    assert!(
-        shot.status.success(),
-        "{}",
-        String::from_utf8_lossy(&shot.stderr)
+        ],
     );
     let bytes = std::fs::read(&png).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");

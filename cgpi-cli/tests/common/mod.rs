@@ -3,11 +3,11 @@
 use std::path::Path;
 use std::process::Command;
 
-/// The DOM of `page` as headless Chromium parsed and rendered it (a fresh
-/// profile under `base`; the flags `.ci/setup.sh`'s Chromium needs on this
-/// closed network).
-pub fn chromium_dom(base: &Path, page: &Path) -> String {
-    let dom = Command::new("chromium")
+/// Runs headless Chromium with `args` after the flags `.ci/setup.sh`'s
+/// Chromium needs on this closed network (a fresh profile under `base`),
+/// and returns its stdout; fails the test when Chromium does.
+pub fn chromium(base: &Path, args: &[&str]) -> Vec<u8> {
+    let out = Command::new("chromium")
         .args([
             "--headless",
             "--no-sandbox",
@@ -17,15 +17,20 @@ pub fn chromium_dom(base: &Path, page: &Path) -> String {
             "--disable-sync",
             "--no-first-run",
             &format!("--user-data-dir={}", base.join("profile").display()),
-            "--dump-dom",
-            &format!("file://{}", page.display()),
         ])
+        .args(args)
         .output()
         .expect("chromium is installed by .ci/setup.sh");
     assert!(
-        dom.status.success(),
+        out.status.success(),
         "{}",
-        String::from_utf8_lossy(&dom.stderr)
+        String::from_utf8_lossy(&out.stderr)
     );
-    String::from_utf8(dom.stdout).unwrap()
+    out.stdout
+}
+
+/// The DOM of `page` as headless Chromium parsed and rendered it.
+pub fn chromium_dom(base: &Path, page: &Path) -> String {
+    let url = format!("file://{}", page.display());
+    String::from_utf8(chromium(base, &["--dump-dom", &url])).unwrap()
 }
