@@ -16,9 +16,9 @@
 //! `step_count 20000 --time` also prints the wall-clock minimum and median
 //! per call (the minimum is the figure that survives a loaded machine).
 
-use cgpi_core::profile::ReferenceAdapter;
 use std::io::Write as _;
 
+use cgpi_core::profile::ReferenceAdapter;
 use cgpi_core::{Candidate, Config, Outcome};
 
 const N: usize = 16;
