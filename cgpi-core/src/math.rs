@@ -164,34 +164,91 @@ const TANH_B4: f32 = 1.185_347_1e-4;
 const TANH_B6: f32 = 1.198_258_4e-6;
 
 /// `tanh x`.
+///
+/// The rational is evaluated at `x` itself and then discarded where it is
+/// not the answer (`|x|` beyond the clamp: `±1`; tiny: `x`), so the result
+/// has the bits of evaluating it at the clamped argument, and the function
+/// is one straight line of arithmetic with a selection at its end: no
+/// branch, so the compiler can interleave two `tanh`s (`docs/CYCLES.md`).
 #[inline]
 pub fn tanh(x: f32) -> f32 {
-    // Saturate (NaN fails both comparisons and stays NaN). Spelled out rather
-    // than `f32::clamp`: the comparisons are part of the numerics.
-    #[allow(clippy::manual_clamp)]
-    let c = if x > TANH_CLAMP {
-        TANH_CLAMP
-    } else if x < -TANH_CLAMP {
-        -TANH_CLAMP
-    } else {
-        x
-    };
-    let x2 = c * c;
+    let x2 = x * x;
     let p = ((((((TANH_A13 * x2 + TANH_A11) * x2 + TANH_A9) * x2 + TANH_A7) * x2 + TANH_A5) * x2
         + TANH_A3)
         * x2
         + TANH_A1)
-        * c;
+        * x;
     let q = ((TANH_B6 * x2 + TANH_B4) * x2 + TANH_B2) * x2 + TANH_B0;
     let t = p / q;
-    if x > TANH_CLAMP {
-        1.0
-    } else if x < -TANH_CLAMP {
-        -1.0
-    } else if c > -TANH_TINY && c < TANH_TINY {
-        // |x| < 4e-4 (also keeps ±0 and subnormals exact).
-        x
+    // NaN fails every comparison and returns `t`, a NaN computed from `x`.
+    let a = libm::fabsf(x);
+    let saturated = if x < 0.0 { -1.0 } else { 1.0 };
+    let r = if a < TANH_TINY { x } else { t };
+    // |x| < 4e-4 above keeps ±0 and subnormals exact.
+    if a > TANH_CLAMP {
+        saturated
     } else {
-        t
+        r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Numerics version 2's `tanh` as first written: clamp, the rational at
+    /// the clamped argument, then the selection. [`tanh`] evaluates the
+    /// rational at `x` and selects afterwards (branch-free); the bits must
+    /// be these.
+    #[allow(clippy::manual_clamp)]
+    fn tanh_clamped_first(x: f32) -> f32 {
+        let c = if x > TANH_CLAMP {
+            TANH_CLAMP
+        } else if x < -TANH_CLAMP {
+            -TANH_CLAMP
+        } else {
+            x
+        };
+        let x2 = c * c;
+        let p = ((((((TANH_A13 * x2 + TANH_A11) * x2 + TANH_A9) * x2 + TANH_A7) * x2 + TANH_A5)
+            * x2
+            + TANH_A3)
+            * x2
+            + TANH_A1)
+            * c;
+        let q = ((TANH_B6 * x2 + TANH_B4) * x2 + TANH_B2) * x2 + TANH_B0;
+        let t = p / q;
+        if x > TANH_CLAMP {
+            1.0
+        } else if x < -TANH_CLAMP {
+            -1.0
+        } else if c > -TANH_TINY && c < TANH_TINY {
+            x
+        } else {
+            t
+        }
+    }
+
+    #[test]
+    fn tanh_has_the_bits_of_the_clamped_rational() {
+        let near = |c: f32| {
+            (0..64u32).flat_map(move |d| {
+                [
+                    f32::from_bits(c.to_bits() - d),
+                    f32::from_bits(c.to_bits() + d),
+                ]
+            })
+        };
+        let edges = [0.0f32, f32::MIN_POSITIVE, f32::MAX, f32::INFINITY, f32::NAN]
+            .into_iter()
+            .chain(near(TANH_CLAMP))
+            .chain(near(TANH_TINY));
+        let sweep = (0..0x7f80_0000u32).step_by(4099).map(f32::from_bits);
+        let mut checked = 0;
+        for x in edges.chain(sweep).flat_map(|x| [x, -x]) {
+            assert_eq!(tanh(x).to_bits(), tanh_clamped_first(x).to_bits(), "{x:e}");
+            checked += 1;
+        }
+        assert!(checked > 1_000_000);
     }
 }

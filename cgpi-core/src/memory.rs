@@ -17,7 +17,7 @@ use nalgebra::SVector;
 use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
-use crate::policy::log_prob;
+use crate::policy::{log_prob, log_prob_in, Scratch};
 use crate::reranker::Params;
 use crate::step::Candidate;
 
@@ -80,6 +80,24 @@ impl<const N: usize, const F: usize> MemoryEntry<N, F> {
     pub fn log_prob<const H: usize>(&self, params: &Params<F, H>, alpha: f32) -> f32 {
         log_prob::<N, F, H>(params, alpha, self.pairs(), usize::from(self.action))
     }
+
+    /// [`MemoryEntry::log_prob`] with reused working arrays.
+    #[cfg_attr(target_arch = "x86_64", inline(always))] // into `isa::dispatch`
+    #[cfg_attr(not(target_arch = "x86_64"), inline)]
+    fn log_prob_in<const H: usize>(
+        &self,
+        params: &Params<F, H>,
+        alpha: f32,
+        scratch: &mut Scratch<N, H>,
+    ) -> f32 {
+        log_prob_in::<N, F, H>(
+            params,
+            alpha,
+            self.pairs(),
+            usize::from(self.action),
+            scratch,
+        )
+    }
 }
 
 crate::isa::kernel! {
@@ -90,8 +108,10 @@ crate::isa::kernel! {
         alpha: f32,
         terms: &mut [f32; M],
     ) {
+        // One set of working arrays for the whole pass (not zeroed per entry).
+        let mut scratch = Scratch::<N, H>::ZERO;
         for (t, e) in terms.iter_mut().zip(entries) {
-            *t = e.clipped_credit * e.log_prob(params, alpha);
+            *t = e.clipped_credit * e.log_prob_in(params, alpha, &mut scratch);
         }
     }
 }

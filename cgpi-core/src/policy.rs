@@ -123,13 +123,17 @@ impl<const N: usize, const H: usize> PolicyEval<N, H> {
 /// `(z0_j, f_j)`; extra pairs are ignored): writes `z0_j`, `tanh(r_j)` and
 /// `zt_j = z0_j + alpha tanh(r_j)` (paper Eq. 1), hands each candidate's
 /// hidden activations to `keep`, and returns the number of candidates.
+/// `pair` is scratch for the paired hidden layer (its contents are
+/// overwritten before they are read).
 ///
 /// Every value has the bits of [`Params::forward`] (the same sums in the
 /// same order); only the loop nesting differs, so that each loop vectorises:
 /// the hidden layer runs per candidate with the hidden units inner, the
 /// output layer and both `tanh`s run with the candidates inner (the hidden
-/// activations are stored transposed, `ht[i][j] = h_ij`). Entries `n..N` are
-/// computed on zeros and must be ignored.
+/// activations are stored transposed, `ht[i][j] = h_ij`). Entries `n..N`
+/// of `out` hold whatever was there before (zeros, or an earlier state's
+/// values when `out` is reused) or values computed from them, and must be
+/// ignored.
 #[cfg_attr(target_arch = "x86_64", inline(always))] // into `isa::dispatch`
 #[cfg_attr(not(target_arch = "x86_64"), inline)]
 fn adapted_logits<'a, const N: usize, const F: usize, const H: usize>(
@@ -137,6 +141,7 @@ fn adapted_logits<'a, const N: usize, const F: usize, const H: usize>(
     alpha: f32,
     candidates: impl Iterator<Item = (f32, &'a SVector<f32, F>)>,
     out: &mut Logits<N>,
+    pair: &mut [[f32; H]; 2],
     mut keep: impl FnMut(usize, &[f32; H]),
 ) -> usize {
     let mut n = 0;
@@ -189,12 +194,11 @@ fn adapted_logits<'a, const N: usize, const F: usize, const H: usize>(
         // 259 484 a full step, `cgpi-cycles`), while the reference profile's
         // went from 1 632 970 to 1 490 055.
         let mut r = out.r.iter_mut();
-        let mut pair = [[0.0f32; H]; 2];
         while let Some(fa) = candidates.next() {
             let hs: &[[f32; H]] = match candidates.next() {
                 Some(fb) => {
-                    params.hidden_pair(fa, fb, &mut pair);
-                    &pair
+                    params.hidden_pair(fa, fb, pair);
+                    pair
                 }
                 None => {
                     if let Some(p0) = pair.first_mut() {
@@ -219,12 +223,15 @@ fn adapted_logits<'a, const N: usize, const F: usize, const H: usize>(
             n += 1;
         }
     }
+    // With lanes, every lane (the loop vectorises); else only the `n` used.
+    let lanes = if SIMD_LANES { N } else { n };
     for (((t, zt), &z0), &rj) in out
         .tanh_r
         .iter_mut()
         .zip(out.logits.iter_mut())
         .zip(&out.base)
         .zip(out.r.iter())
+        .take(lanes)
     {
         *t = math::tanh(rj);
         *zt = z0 + alpha * *t;
@@ -247,6 +254,25 @@ impl<const N: usize> Logits<N> {
         r: [0.0; N],
         tanh_r: [0.0; N],
         logits: [0.0; N],
+    };
+}
+
+/// The working arrays of [`log_prob_in`], made once per verification pass
+/// and reused for each memory entry rather than zeroed for each (on the
+/// Cortex-M4 zeroing them took about 3 % of a reference full step,
+/// `docs/CYCLES.md`). What one entry leaves in them is overwritten or
+/// ignored by the next (see [`adapted_logits`]).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Scratch<const N: usize, const H: usize> {
+    out: Logits<N>,
+    pair: [[f32; H]; 2],
+}
+
+impl<const N: usize, const H: usize> Scratch<N, H> {
+    /// Zeroed scratch.
+    pub(crate) const ZERO: Self = Scratch {
+        out: Logits::ZERO,
+        pair: [[0.0; H]; 2],
     };
 }
 
@@ -285,8 +311,9 @@ fn evaluate_here<'a, const N: usize, const F: usize, const H: usize>(
         drift: 0.0,
     };
     let mut out = Logits::<N>::ZERO;
+    let mut pair = [[0.0f32; H]; 2];
     let forward = &mut ev.forward;
-    let n = adapted_logits(params, alpha, candidates, &mut out, |j, h| {
+    let n = adapted_logits(params, alpha, candidates, &mut out, &mut pair, |j, h| {
         if let Some(fw) = forward.get_mut(j) {
             fw.hidden = SVector::from(*h);
         }
@@ -324,11 +351,43 @@ pub fn log_prob<'a, const N: usize, const F: usize, const H: usize>(
     candidates: impl Iterator<Item = (f32, &'a SVector<f32, F>)>,
     action: usize,
 ) -> f32 {
-    let mut out = Logits::<N>::ZERO;
-    let n = adapted_logits(params, alpha, candidates, &mut out, |_, _| {});
-    let mut log_pit = [0.0f32; N];
-    log_softmax(&out.logits[..n], &mut log_pit[..n]);
-    log_pit.get(action).copied().unwrap_or(f32::NAN)
+    let mut scratch = Scratch::<N, H>::ZERO;
+    log_prob_in(params, alpha, candidates, action, &mut scratch)
+}
+
+/// [`log_prob`] with its working arrays in `scratch` (reused across a
+/// verification pass); the same bits whatever `scratch` holds.
+#[cfg_attr(target_arch = "x86_64", inline(always))] // into `isa::dispatch`
+#[cfg_attr(not(target_arch = "x86_64"), inline)]
+pub(crate) fn log_prob_in<'a, const N: usize, const F: usize, const H: usize>(
+    params: &Params<F, H>,
+    alpha: f32,
+    candidates: impl Iterator<Item = (f32, &'a SVector<f32, F>)>,
+    action: usize,
+    scratch: &mut Scratch<N, H>,
+) -> f32 {
+    let Scratch { out, pair } = scratch;
+    let n = adapted_logits(params, alpha, candidates, out, pair, |_, _| {});
+    log_softmax_at(&out.logits[..n], action)
+}
+
+/// Entry `at` of [`log_softmax`]`(z)`, the same bits, without writing the
+/// others (NaN when `at` is out of range).
+#[cfg_attr(target_arch = "x86_64", inline(always))] // into `isa::dispatch`
+pub fn log_softmax_at(z: &[f32], at: usize) -> f32 {
+    let max = z
+        .iter()
+        .fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m });
+    let mut sum = 0.0f32;
+    let mut e = [0.0f32; EXP_CHUNK];
+    for zc in z.chunks(EXP_CHUNK) {
+        for (o, &x) in e.iter_mut().zip(zc) {
+            *o = math::exp(x - max);
+        }
+        sum = e.iter().take(zc.len()).fold(sum, |s, &x| s + x);
+    }
+    let lse = max + math::log(sum);
+    z.get(at).map_or(f32::NAN, |&x| x - lse)
 }
 
 // `Params::policy` lives here, beside the `StepPolicy` it builds, so that

@@ -200,7 +200,7 @@ impl<const F: usize, const H: usize> Params<F, H> {
                     *b += w * xb;
                 }
             }
-            // `tanh(u + b1)` while the sums are still in registers.
+            // `u + b1`.
             let bias = self.b1.as_slice().get(lo..hi).unwrap_or(&[]);
             for (((d, e), (&a, &b)), &c) in ta
                 .iter_mut()
@@ -208,9 +208,14 @@ impl<const F: usize, const H: usize> Params<F, H> {
                 .zip(sa.iter().zip(&sb))
                 .zip(bias)
             {
-                *d = crate::math::tanh(a + c);
-                *e = crate::math::tanh(b + c);
+                *d = a + c;
+                *e = b + c;
             }
+        }
+        // `tanh`, two at a time: two independent chains, the constants in registers.
+        for (d, e) in ua.iter_mut().zip(ub.iter_mut()) {
+            *d = crate::math::tanh(*d);
+            *e = crate::math::tanh(*e);
         }
     }
 
