@@ -163,15 +163,9 @@ const TANH_B2: f32 = 2.268_434_6e-3;
 const TANH_B4: f32 = 1.185_347_1e-4;
 const TANH_B6: f32 = 1.198_258_4e-6;
 
-/// `tanh x`.
-///
-/// The rational is evaluated at `x` itself and then discarded where it is
-/// not the answer (`|x|` beyond the clamp: `±1`; tiny: `x`), so the result
-/// has the bits of evaluating it at the clamped argument, and the function
-/// is one straight line of arithmetic with a selection at its end: no
-/// branch, so the compiler can interleave two `tanh`s (`docs/CYCLES.md`).
-#[inline]
-pub fn tanh(x: f32) -> f32 {
+/// The rational `x P(x^2) / Q(x^2)` at `x` itself (unclamped).
+#[inline(always)]
+fn tanh_rational(x: f32) -> f32 {
     let x2 = x * x;
     let p = ((((((TANH_A13 * x2 + TANH_A11) * x2 + TANH_A9) * x2 + TANH_A7) * x2 + TANH_A5) * x2
         + TANH_A3)
@@ -179,17 +173,112 @@ pub fn tanh(x: f32) -> f32 {
         + TANH_A1)
         * x;
     let q = ((TANH_B6 * x2 + TANH_B4) * x2 + TANH_B2) * x2 + TANH_B0;
-    let t = p / q;
+    p / q
+}
+
+/// `tanh x` from the rational `t` at `x`, by selection (no branch: the
+/// form that vectorises).
+#[inline(always)]
+fn tanh_select(x: f32, t: f32) -> f32 {
     // NaN fails every comparison and returns `t`, a NaN computed from `x`.
     let a = libm::fabsf(x);
     let saturated = if x < 0.0 { -1.0 } else { 1.0 };
+    // |x| < 4e-4 keeps ±0 and subnormals exact.
     let r = if a < TANH_TINY { x } else { t };
-    // |x| < 4e-4 above keeps ±0 and subnormals exact.
     if a > TANH_CLAMP {
         saturated
     } else {
         r
     }
+}
+
+/// `|x|`'s bits for the range test of [`tanh_branch`].
+const TANH_TINY_BITS: u32 = TANH_TINY.to_bits();
+const TANH_CLAMP_BITS: u32 = TANH_CLAMP.to_bits();
+
+/// `tanh x` from the rational `t` at `x`, the same bits as [`tanh_select`]
+/// with one integer range test on the common path (for a scalar FPU, where
+/// each floating-point selection is a compare, a flag transfer and a
+/// conditional move): `TANH_TINY <= |x| <= TANH_CLAMP` is `t`; the rest
+/// (tiny, saturated, NaN) is out of line.
+#[inline(always)]
+fn tanh_branch(x: f32, t: f32) -> f32 {
+    if tanh_in_range(x) {
+        t
+    } else {
+        tanh_outside(x, t)
+    }
+}
+
+/// `TANH_TINY <= |x| <= TANH_CLAMP` (false for NaN), on the bits.
+#[inline(always)]
+fn tanh_in_range(x: f32) -> bool {
+    let b = x.to_bits() & 0x7fff_ffff;
+    b.wrapping_sub(TANH_TINY_BITS) <= TANH_CLAMP_BITS - TANH_TINY_BITS
+}
+
+#[cold]
+#[inline(never)]
+fn tanh_outside(x: f32, t: f32) -> f32 {
+    tanh_select(x, t)
+}
+
+/// Which of the two selections [`tanh`] uses: with vector units (x86-64,
+/// AArch64) the branch-free one, which vectorises; on the Cortex-M (and
+/// the other 32-bit cores) the range test. The same bits (unit-tested).
+const TANH_BY_SELECTION: bool = cfg!(any(target_arch = "x86_64", target_arch = "aarch64"));
+
+/// `tanh x`.
+///
+/// The rational is evaluated at `x` itself and then discarded where it is
+/// not the answer (`|x|` beyond the clamp: `±1`; tiny: `x`), so the result
+/// has the bits of evaluating it at the clamped argument, and the
+/// arithmetic is one straight line before the selection, so the compiler
+/// can interleave two `tanh`s ([`tanh2`], `docs/CYCLES.md`).
+#[inline]
+pub fn tanh(x: f32) -> f32 {
+    let t = tanh_rational(x);
+    if TANH_BY_SELECTION {
+        tanh_select(x, t)
+    } else {
+        tanh_branch(x, t)
+    }
+}
+
+/// `(tanh a, tanh b)`, the bits of [`tanh`]: both rationals before either
+/// selection, two independent chains for the processor to overlap.
+#[inline]
+pub fn tanh2(a: f32, b: f32) -> (f32, f32) {
+    let (ta, tb) = (tanh_rational(a), tanh_rational(b));
+    if TANH_BY_SELECTION {
+        (tanh_select(a, ta), tanh_select(b, tb))
+    } else if tanh_in_range(a) & tanh_in_range(b) {
+        // One test for both, after both rationals (a test between them
+        // would let the compiler move the second chain after it).
+        (ta, tb)
+    } else {
+        tanh2_outside(a, ta, b, tb)
+    }
+}
+
+/// `x = tanh x` for each element, two at a time ([`tanh2`]).
+#[inline(always)]
+pub fn tanh_slice(xs: &mut [f32]) {
+    let mut pairs = xs.chunks_exact_mut(2);
+    for p in &mut pairs {
+        if let [a, b] = p {
+            (*a, *b) = tanh2(*a, *b);
+        }
+    }
+    for x in pairs.into_remainder() {
+        *x = tanh(*x);
+    }
+}
+
+#[cold]
+#[inline(never)]
+fn tanh2_outside(a: f32, ta: f32, b: f32, tb: f32) -> (f32, f32) {
+    (tanh_select(a, ta), tanh_select(b, tb))
 }
 
 #[cfg(test)]
@@ -246,7 +335,17 @@ mod tests {
         let sweep = (0..0x7f80_0000u32).step_by(4099).map(f32::from_bits);
         let mut checked = 0;
         for x in edges.chain(sweep).flat_map(|x| [x, -x]) {
-            assert_eq!(tanh(x).to_bits(), tanh_clamped_first(x).to_bits(), "{x:e}");
+            let want = tanh_clamped_first(x).to_bits();
+            let t = tanh_rational(x);
+            // Both selections (each target compiles one into `tanh`).
+            assert_eq!(tanh_select(x, t).to_bits(), want, "{x:e}");
+            assert_eq!(tanh_branch(x, t).to_bits(), want, "{x:e}");
+            assert_eq!(tanh(x).to_bits(), want, "{x:e}");
+            let (a, b) = tanh2(x, -x);
+            assert_eq!(
+                (a.to_bits(), b.to_bits()),
+                (want, tanh_clamped_first(-x).to_bits())
+            );
             checked += 1;
         }
         assert!(checked > 1_000_000);

@@ -195,21 +195,21 @@ fn adapted_logits<'a, const N: usize, const F: usize, const H: usize>(
         // went from 1 632 970 to 1 490 055.
         let mut r = out.r.iter_mut();
         while let Some(fa) = candidates.next() {
-            let hs: &[[f32; H]] = match candidates.next() {
+            let (hs, rs): (&[[f32; H]], [f32; 2]) = match candidates.next() {
                 Some(fb) => {
-                    params.hidden_pair(fa, fb, pair);
-                    pair
+                    let rs = params.hidden_pair(fa, fb, pair);
+                    (pair, rs)
                 }
                 None => {
-                    if let Some(p0) = pair.first_mut() {
-                        *p0 = params.hidden(fa);
-                    }
-                    pair.get(..1).unwrap_or(&[])
+                    let [p0, _] = pair;
+                    *p0 = params.hidden(fa);
+                    let r0 = params.output(p0);
+                    (pair.get(..1).unwrap_or(&[]), [r0, 0.0])
                 }
             };
-            for h in hs {
+            for (h, &ri) in hs.iter().zip(&rs) {
                 if let Some(rj) = r.next() {
-                    *rj = params.output(h);
+                    *rj = ri;
                 }
                 keep(n, h);
                 n += 1;
@@ -225,16 +225,26 @@ fn adapted_logits<'a, const N: usize, const F: usize, const H: usize>(
     }
     // With lanes, every lane (the loop vectorises); else only the `n` used.
     let lanes = if SIMD_LANES { N } else { n };
-    for (((t, zt), &z0), &rj) in out
-        .tanh_r
+    if SIMD_LANES {
+        for (t, &rj) in out.tanh_r.iter_mut().zip(out.r.iter()) {
+            *t = math::tanh(rj);
+        }
+    } else {
+        // Two at a time (`math::tanh2`): two chains to overlap.
+        let tr = out.tanh_r.get_mut(..lanes).unwrap_or(&mut []);
+        for (t, &rj) in tr.iter_mut().zip(out.r.iter()) {
+            *t = rj;
+        }
+        math::tanh_slice(tr);
+    }
+    for ((zt, &z0), &t) in out
+        .logits
         .iter_mut()
-        .zip(out.logits.iter_mut())
         .zip(&out.base)
-        .zip(out.r.iter())
+        .zip(out.tanh_r.iter())
         .take(lanes)
     {
-        *t = math::tanh(rj);
-        *zt = z0 + alpha * *t;
+        *zt = z0 + alpha * t;
     }
     n.min(N)
 }

@@ -116,8 +116,9 @@ impl<const F: usize, const H: usize> Params<F, H> {
             }
         }
         for (ui, &b) in u.iter_mut().zip(self.b1.as_slice()) {
-            *ui = crate::math::tanh(*ui + b);
+            *ui += b;
         }
+        crate::math::tanh_slice(&mut u);
         u
     }
 
@@ -162,15 +163,18 @@ impl<const F: usize, const H: usize> Params<F, H> {
     /// order, and each tile's `tanh(u + b1)` is taken while its sums are
     /// still in registers.
     ///
-    /// Writes into `u` (no zeroing needed: every element is assigned), so
-    /// that nothing is copied out.
+    /// Writes the activations into `u` (no zeroing needed: every element
+    /// is assigned), so that nothing is copied out, and returns both
+    /// candidates' [`Params::output`], summed as each `tanh` pair is made
+    /// (the same order: `w2_0 h_0` first, then `+ w2_i h_i` for each `i`,
+    /// then `+ b2`).
     #[inline]
     pub(crate) fn hidden_pair(
         &self,
         fa: &SVector<f32, F>,
         fb: &SVector<f32, F>,
         u: &mut [[f32; H]; 2],
-    ) {
+    ) -> [f32; 2] {
         let [ua, ub] = u;
         for (t, (ta, tb)) in ua
             .chunks_mut(PAIR_TILE)
@@ -194,10 +198,16 @@ impl<const F: usize, const H: usize> Params<F, H> {
                 }
             }
             for (col, (&xa, &xb)) in columns {
-                let col = col.get(lo..hi).unwrap_or(&[]);
-                for ((a, b), &w) in sa.iter_mut().zip(sb.iter_mut()).zip(col) {
-                    *a += w * xa;
-                    *b += w * xb;
+                // The tile's column first (one run of loads), then each
+                // element's two products before their two sums.
+                let mut w = [0.0f32; PAIR_TILE];
+                for (wi, &c) in w.iter_mut().zip(col.get(lo..hi).unwrap_or(&[])) {
+                    *wi = c;
+                }
+                for ((a, b), &w) in sa.iter_mut().zip(sb.iter_mut()).zip(&w) {
+                    let (pa, pb) = (w * xa, w * xb);
+                    *a += pa;
+                    *b += pb;
                 }
             }
             // `u + b1`.
@@ -213,10 +223,22 @@ impl<const F: usize, const H: usize> Params<F, H> {
             }
         }
         // `tanh`, two at a time: two independent chains, the constants in registers.
-        for (d, e) in ua.iter_mut().zip(ub.iter_mut()) {
-            *d = crate::math::tanh(*d);
-            *e = crate::math::tanh(*e);
+        // `tanh` of both candidates' unit `i` together (two chains to
+        // overlap), and the output layer while `h_i` is in registers.
+        let mut units = ua.iter_mut().zip(ub.iter_mut()).zip(self.w2.as_slice());
+        let (mut ra, mut rb) = match units.next() {
+            Some(((d, e), &w)) => {
+                (*d, *e) = crate::math::tanh2(*d, *e);
+                (w * *d, w * *e)
+            }
+            None => (0.0, 0.0),
+        };
+        for ((d, e), &w) in units {
+            (*d, *e) = crate::math::tanh2(*d, *e);
+            ra += w * *d;
+            rb += w * *e;
         }
+        [ra + self.b2, rb + self.b2]
     }
 
     /// `r = (((w2_0 h_0 + w2_1 h_1) + ...) + w2_{H-1} h_{H-1}) + b2`, the
@@ -341,14 +363,26 @@ mod tests {
             for x in p.w1.iter_mut().chain(p.b1.iter_mut()) {
                 *x = draw(&mut rng) * scale;
             }
+            for x in p.w2.iter_mut().chain(core::iter::once(&mut p.b2)) {
+                *x = draw(&mut rng);
+            }
             let fa: [f32; F] = core::array::from_fn(|_| draw(&mut rng));
             let fb: [f32; F] = core::array::from_fn(|_| draw(&mut rng));
             let (va, vb) = (SVector::from(fa), SVector::from(fb));
             let want = [hidden_by_hand(&p, &fa), hidden_by_hand(&p, &fb)];
             let mut pair = [[f32::NAN; H]; 2];
-            p.hidden_pair(&va, &vb, &mut pair);
+            let r = p.hidden_pair(&va, &vb, &mut pair);
             let bits = |h: &[[f32; H]; 2]| h.map(|u| u.map(f32::to_bits));
             assert_eq!(bits(&pair), bits(&want), "hidden_pair, F = {F}, H = {H}");
+            // r = ((w2_0 h_0 + w2_1 h_1) + ...) + b2, spelled out.
+            let r_by_hand = want.map(|h| {
+                let mut r = p.w2[0] * h[0];
+                for i in 1..H {
+                    r += p.w2[i] * h[i];
+                }
+                (r + p.b2).to_bits()
+            });
+            assert_eq!(r.map(f32::to_bits), r_by_hand, "hidden_pair's output");
             assert_eq!(bits(&p.hidden_many([&va, &vb])), bits(&want), "hidden_many");
             assert_eq!(
                 p.hidden(&va).map(f32::to_bits),
