@@ -377,8 +377,8 @@ mod tests {
             // r = ((w2_0 h_0 + w2_1 h_1) + ...) + b2, spelled out.
             let r_by_hand = want.map(|h| {
                 let mut r = p.w2[0] * h[0];
-                for i in 1..H {
-                    r += p.w2[i] * h[i];
+                for (&w, &hi) in p.w2.iter().zip(&h).skip(1) {
+                    r += w * hi;
                 }
                 (r + p.b2).to_bits()
             });
