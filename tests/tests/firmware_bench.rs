@@ -26,17 +26,23 @@ mod budget {
     /// now scheduled by LLVM's Cortex-M7 model: 164 856 instructions,
     /// 259 484 estimated M4 cycles) each `vmla` is a `vmul` and a `vadd`, the same bits
     /// in fewer estimated cycles (282 391 -> 271 354 on the M4) but more
-    /// instructions: measured 166 313, budget that plus about 5 %.
+    /// instructions: measured 166 313, budget that plus about 5 %. With the
+    /// branch-free `tanh` and its range test (numerics unchanged): 128 836
+    /// instructions, 200 404 estimated cycles; budget that plus about 5 %.
     /// Instructions are budgeted, cycles are the target (`cgpi-cycles`).
-    pub const FIRMWARE_FULL_STEP: u64 = 175_000;
+    pub const FIRMWARE_FULL_STEP: u64 = 136_000;
     /// Firmware profile, mean step over the 400-step stream. Issue 8's
-    /// target 40 000 (met: 39 571); measured 44 864 with `vmul` + `vadd`.
-    pub const FIRMWARE_MEAN_STEP: u64 = 47_000;
+    /// target 40 000 (met: 39 571); measured 44 864 with `vmul` + `vadd`,
+    /// 35 851 with the branch-free `tanh`.
+    pub const FIRMWARE_MEAN_STEP: u64 = 38_000;
     /// Reference dims, full step. Issue 8's target 1 000 000 (met: 948 290);
     /// measured 1 100 831 with `vmul` + `vadd` (1 919 792 -> 1 735 837
     /// estimated Cortex-M4 cycles); 1 008 056 with the hidden layer two
-    /// candidates at a time (1 453 988 estimated cycles).
-    pub const REFERENCE_FULL_STEP: u64 = 1_160_000;
+    /// candidates at a time (1 453 988 estimated cycles); 898 923 with the
+    /// branch-free `tanh`, its range test, the output layer inside the
+    /// paired hidden layer and reused verification arrays (1 255 516
+    /// estimated cycles).
+    pub const REFERENCE_FULL_STEP: u64 = 945_000;
     /// Firmware RAM: static (.data + .bss + .uninit of cgpi-fw) + the
     /// painted stack high-water of the same image after boot and serving
     /// (session, steps, Stats, GetState, PutState, refused input), read

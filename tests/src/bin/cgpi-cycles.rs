@@ -2,7 +2,7 @@
 //! on-device benchmark's steps (`docs/CYCLES.md`).
 //!
 //! ```text
-//! cargo run --release -p cgpi-tests --bin cgpi-cycles -- [--board mps2-an386|mps2-an500] [--image ELF]
+//! cargo run --release -p cgpi-tests --bin cgpi-cycles -- [--board mps2-an386|mps2-an500] [--image ELF] [--by-address FILE]
 //! ```
 //!
 //! Runs the benchmark image (`cgpi-fw-bench`, from `bash .ci/fw-build.sh
@@ -19,7 +19,10 @@
 //! milliseconds, the benchmark's own `-icount` figures beside them (the
 //! two instruction counts must agree to within the benchmark's 40-instruction
 //! tick), and where the full step's cycles go, by instruction class and by
-//! function (the image's symbols, `nm`).
+//! function (the image's symbols, `nm`). `--by-address FILE` also writes,
+//! for the reference profile's full steps, one line per executed address:
+//! `address function instructions M4-cycles M7-cycles` (totals over the
+//! full steps), for reading a hot function against its disassembly.
 
 use std::collections::HashSet;
 use std::io::{BufReader, Read};
@@ -273,13 +276,17 @@ fn report(p: &Profile, log: &str) {
 fn run() -> Result<(), String> {
     let mut board_name = "mps2-an386".to_string();
     let mut image: Option<PathBuf> = None;
+    let mut by_address: Option<PathBuf> = None;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--board" => board_name = args.next().ok_or("--board needs a name")?,
             "--image" => image = Some(args.next().ok_or("--image needs a path")?.into()),
+            "--by-address" => {
+                by_address = Some(args.next().ok_or("--by-address needs a path")?.into())
+            }
             "-h" | "--help" => {
-                println!("usage: cgpi-cycles [--board mps2-an386|mps2-an500] [--image BENCH_ELF]");
+                println!("usage: cgpi-cycles [--board mps2-an386|mps2-an500] [--image BENCH_ELF] [--by-address FILE]");
                 return Ok(());
             }
             other => return Err(format!("unknown argument {other:?}")),
@@ -323,17 +330,25 @@ fn run() -> Result<(), String> {
     // instructions can be attributed to functions as they are charged.
     let full = [full_steps::<8, 8, 8, 32>(), full_steps::<16, 16, 16, 64>()];
     let mut by_fn: [std::collections::BTreeMap<Option<usize>, [u64; 3]>; 2] = Default::default();
-    let charge =
-        |done: Option<(usize, std::rc::Rc<cgpi_tests::cycles::Insn>, u64, u64)>,
-         steps: &mut Vec<Mix>,
-         by_fn: &mut [std::collections::BTreeMap<Option<usize>, [u64; 3]>; 2]| {
-            if let Some((s, insn, a, b)) = done {
-                if let Some(m) = steps.get_mut(s) {
-                    m.add(&insn, a, b);
-                    let (p, i) = (s / STREAM_STEPS, s % STREAM_STEPS);
-                    if full.get(p).and_then(|f| f.get(i)).is_some_and(|f| f.0) {
-                        if let Some(t) = by_fn.get_mut(p) {
-                            let e = t.entry(function_of(&fns, insn.addr)).or_default();
+    // The reference profile's full steps by address (`--by-address`).
+    let mut by_addr: std::collections::BTreeMap<u32, [u64; 3]> = Default::default();
+    let keep_addresses = by_address.is_some();
+    let charge = |done: Option<(usize, std::rc::Rc<cgpi_tests::cycles::Insn>, u64, u64)>,
+                  steps: &mut Vec<Mix>,
+                  by_fn: &mut [std::collections::BTreeMap<Option<usize>, [u64; 3]>; 2],
+                  by_addr: &mut std::collections::BTreeMap<u32, [u64; 3]>| {
+        if let Some((s, insn, a, b)) = done {
+            if let Some(m) = steps.get_mut(s) {
+                m.add(&insn, a, b);
+                let (p, i) = (s / STREAM_STEPS, s % STREAM_STEPS);
+                if full.get(p).and_then(|f| f.get(i)).is_some_and(|f| f.0) {
+                    if let Some(t) = by_fn.get_mut(p) {
+                        let e = t.entry(function_of(&fns, insn.addr)).or_default();
+                        e[0] += 1;
+                        e[1] += a;
+                        e[2] += b;
+                        if keep_addresses && p == 1 {
+                            let e = by_addr.entry(insn.addr).or_default();
                             e[0] += 1;
                             e[1] += a;
                             e[2] += b;
@@ -341,7 +356,8 @@ fn run() -> Result<(), String> {
                     }
                 }
             }
-        };
+        }
+    };
     while let Some(ev) = trace.next_event() {
         match ev {
             Event::DeviceAccess(a) => {
@@ -368,11 +384,16 @@ fn run() -> Result<(), String> {
                     }
                     reads += 1;
                 }
-                charge(costing.push(insn, this), &mut steps, &mut by_fn);
+                charge(
+                    costing.push(insn, this),
+                    &mut steps,
+                    &mut by_fn,
+                    &mut by_addr,
+                );
             }
         }
     }
-    charge(costing.finish(), &mut steps, &mut by_fn);
+    charge(costing.finish(), &mut steps, &mut by_fn, &mut by_addr);
     let status = child.wait().map_err(|e| e.to_string())?;
     let log = log_thread.join().unwrap_or_default();
     eprintln!(
@@ -432,6 +453,23 @@ fn run() -> Result<(), String> {
     );
     for p in &profiles {
         report(p, &log);
+    }
+    if let Some(path) = by_address {
+        let mut out = String::from(
+            "# address function instructions M4-cycles M7-cycles (reference profile, full steps)\n",
+        );
+        for (addr, v) in &by_addr {
+            let name = function_of(&fns, *addr)
+                .and_then(|i| fns.get(i))
+                .map_or("(no symbol)", |f| f.2.as_str());
+            out.push_str(&format!("{addr:08x} {name:?} {} {} {}\n", v[0], v[1], v[2]));
+        }
+        std::fs::write(&path, out).map_err(|e| format!("{}: {e}", path.display()))?;
+        eprintln!(
+            "cgpi-cycles: wrote {} addresses to {}",
+            by_addr.len(),
+            path.display()
+        );
     }
     Ok(())
 }
