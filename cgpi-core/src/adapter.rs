@@ -199,7 +199,8 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
     /// one proposal, its verification, retention or rollback, then insertion
     /// into the verification memory.
     pub fn observe(&mut self, outcome: &Outcome) -> Result<UpdateReport, ObserveError> {
-        self.observe_verified(outcome).map(|(report, _)| report)
+        let mut proposed = None;
+        self.observe_into(outcome, &mut proposed)
     }
 
     /// [`Adapter::observe`], also handing back the candidate `(phi+, omega+)`
@@ -212,6 +213,21 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         &mut self,
         outcome: &Outcome,
     ) -> Result<(UpdateReport, Option<RetainedState<F, H>>), ObserveError> {
+        let mut proposed = None;
+        let report = self.observe_into(outcome, &mut proposed)?;
+        Ok((report, proposed))
+    }
+
+    /// [`Adapter::observe_verified`] with the candidate made in `proposed`
+    /// (the caller's slot, `None` on entry), so that the ~3 KB candidate
+    /// state is copied once from `(phi_t, omega_t)` and, when retained,
+    /// once back, rather than also moved through each return (on the
+    /// Cortex-M4 each copy of the reference profile's is some 4 k cycles).
+    fn observe_into(
+        &mut self,
+        outcome: &Outcome,
+        proposed: &mut Option<RetainedState<F, H>>,
+    ) -> Result<UpdateReport, ObserveError> {
         let candidates = self
             .pending
             .as_deref()
@@ -219,12 +235,13 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         let (kind, grounded) = validate_outcome(candidates, outcome)?;
         // All checks passed: from here on nothing can fail.
         let mut terms = [0.0f32; M];
-        let (report, proposed, mut action_log_pit) = self.assess(
+        let (report, mut action_log_pit) = self.assess(
             candidates,
             usize::from(outcome.action),
             kind,
             grounded.as_ref(),
             &mut terms,
+            proposed,
         );
         // By reference: the candidate is ~1 KB, a copy of it is a copy on the stack.
         if let (UpdateOutcome::Retained, Some(candidate)) = (report.outcome, proposed.as_ref()) {
@@ -252,12 +269,13 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             ..report.canonical()
         };
         self.counters.record(&report, step_len);
-        Ok((report, proposed))
+        Ok(report)
     }
 
-    /// Everything `observe` computes, without writing: the report (memory
-    /// length still before insertion) and the proposed candidate, if any
-    /// (retained only when the report says so), whose per-entry terms of `J`
+    /// Everything `observe` computes, without writing (but `proposed`): the
+    /// report (memory length still before insertion) and the proposed
+    /// candidate, if any, made in `proposed` (retained only when the report
+    /// says so; left `None` when the proposal is skipped), whose per-entry terms of `J`
     /// are left in `terms` (storage order); and `log pit(a | s)` of this step
     /// under the parameters `phi_{t+1}` that hold after the verdict (the
     /// retained candidate's, else the current ones), `None` only if it was
@@ -270,7 +288,8 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         kind: CandidateKind,
         grounded: Option<&crate::step::Evidence>,
         terms: &mut [f32; M],
-    ) -> (UpdateReport, Option<RetainedState<F, H>>, Option<f32>) {
+        proposed: &mut Option<RetainedState<F, H>>,
+    ) -> (UpdateReport, Option<f32>) {
         let cfg = &self.config;
         let current = self.evaluate_at(&self.retained.params, candidates);
         let current_log_pit = current.log_pit().get(action).copied();
@@ -312,7 +331,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         // §3: proposal gate.
         if let Err(reason) = proposal::gate(enabled, credit, current.drift, cfg) {
             report.outcome = UpdateOutcome::Skipped(reason);
-            return (report, None, current_log_pit);
+            return (report, current_log_pit);
         }
 
         // §3: one optimiser step on the proposal loss.
@@ -324,14 +343,15 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             action,
             clipped,
         );
-        // In place on a copy of `(phi_t, omega_t)`: one ~1 KB candidate on the stack.
-        let mut candidate = self.retained;
+        // In place on a copy of `(phi_t, omega_t)`, made in the caller's slot.
+        let candidate = proposed.insert(self.retained);
         optimizer_step_in_place(
             &cfg.optimizer,
             &mut candidate.params,
             &mut candidate.optimizer,
             &grad,
         );
+        let candidate: &RetainedState<F, H> = candidate;
         let params = &candidate.params;
 
         // §4: verification, against the memory as it was before this step.
@@ -365,11 +385,11 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             Ok(()) => {
                 report.outcome = UpdateOutcome::Retained;
                 report.no_op = no_op;
-                (report, Some(candidate), candidate_log_pit)
+                (report, candidate_log_pit)
             }
             Err(reason) => {
                 report.outcome = UpdateOutcome::RolledBack(reason);
-                (report, Some(candidate), current_log_pit)
+                (report, current_log_pit)
             }
         }
     }
