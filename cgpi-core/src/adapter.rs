@@ -243,7 +243,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             &mut terms,
             proposed,
         );
-        // By reference: the candidate is ~1 KB, a copy of it is a copy on the stack.
+        // By reference: the candidate is 3.4 KB at the reference profile.
         if let (UpdateOutcome::Retained, Some(candidate)) = (report.outcome, proposed.as_ref()) {
             self.retained = *candidate;
             // The candidate's terms over the memory were just computed for Delta.

@@ -41,20 +41,29 @@ pub fn log_softmax(z: &[f32], out: &mut [f32]) {
     let (Some(z), Some(out)) = (z.get(..n), out.get_mut(..n)) else {
         return; // cannot happen: n is at most both lengths
     };
+    let lse = log_sum_exp(z);
+    for (o, &x) in out.iter_mut().zip(z) {
+        *o = x - lse;
+    }
+}
+
+/// `max + log(sum_j exp(z_j - max))`, the exponentials in chunks of
+/// [`EXP_CHUNK`] and summed in index order: the normaliser of both
+/// [`log_softmax`] and [`log_softmax_at`].
+#[cfg_attr(target_arch = "x86_64", inline(always))] // into `isa::dispatch`
+fn log_sum_exp(z: &[f32]) -> f32 {
     let max = z
         .iter()
         .fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m });
     let mut sum = 0.0f32;
-    for (zc, oc) in z.chunks(EXP_CHUNK).zip(out.chunks_mut(EXP_CHUNK)) {
-        for (o, &x) in oc.iter_mut().zip(zc) {
+    let mut e = [0.0f32; EXP_CHUNK];
+    for zc in z.chunks(EXP_CHUNK) {
+        for (o, &x) in e.iter_mut().zip(zc) {
             *o = math::exp(x - max);
         }
-        sum = oc.iter().fold(sum, |s, &e| s + e);
+        sum = e.iter().take(zc.len()).fold(sum, |s, &x| s + x);
     }
-    let lse = max + math::log(sum);
-    for (o, &x) in out.iter_mut().zip(z) {
-        *o = x - lse;
-    }
+    max + math::log(sum)
 }
 
 /// `D = sum_j pit_j (log pit_j - log pi0_j)`, every candidate (STOP included).
@@ -385,19 +394,7 @@ pub(crate) fn log_prob_in<'a, const N: usize, const F: usize, const H: usize>(
 /// others (NaN when `at` is out of range).
 #[cfg_attr(target_arch = "x86_64", inline(always))] // into `isa::dispatch`
 pub fn log_softmax_at(z: &[f32], at: usize) -> f32 {
-    let max = z
-        .iter()
-        .fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m });
-    let mut sum = 0.0f32;
-    let mut e = [0.0f32; EXP_CHUNK];
-    for zc in z.chunks(EXP_CHUNK) {
-        for (o, &x) in e.iter_mut().zip(zc) {
-            *o = math::exp(x - max);
-        }
-        sum = e.iter().take(zc.len()).fold(sum, |s, &x| s + x);
-    }
-    let lse = max + math::log(sum);
-    z.get(at).map_or(f32::NAN, |&x| x - lse)
+    z.get(at).map_or(f32::NAN, |&x| x - log_sum_exp(z))
 }
 
 // `Params::policy` lives here, beside the `StepPolicy` it builds, so that

@@ -160,8 +160,9 @@ impl<const F: usize, const H: usize> Params<F, H> {
     /// both candidates (16 accumulators, a tile of `W1` and two features fit
     /// the 32 single-precision registers, where [`Params::hidden_many`]'s
     /// 2 x H accumulators do not). Each sum still runs over the columns in
-    /// order, and each tile's `tanh(u + b1)` is taken while its sums are
-    /// still in registers.
+    /// order; then the `tanh`s of both candidates' unit `i` are taken
+    /// together (`math::tanh2`: two chains to overlap, the constants in
+    /// registers) and the output layer is summed as they are made.
     ///
     /// Writes the activations into `u` (no zeroing needed: every element
     /// is assigned), so that nothing is copied out, and returns both
@@ -198,8 +199,10 @@ impl<const F: usize, const H: usize> Params<F, H> {
                 }
             }
             for (col, (&xa, &xb)) in columns {
-                // The tile's column first (one run of loads), then each
-                // element's two products before their two sums.
+                // The tile's column copied first, then each element's two
+                // products before their two sums: 3 k estimated M4 cycles
+                // fewer per reference full step than the plain loop
+                // (`cgpi-cycles`), though LLVM still interleaves the loads.
                 let mut w = [0.0f32; PAIR_TILE];
                 for (wi, &c) in w.iter_mut().zip(col.get(lo..hi).unwrap_or(&[])) {
                     *wi = c;
@@ -222,9 +225,8 @@ impl<const F: usize, const H: usize> Params<F, H> {
                 *e = b + c;
             }
         }
-        // `tanh`, two at a time: two independent chains, the constants in registers.
-        // `tanh` of both candidates' unit `i` together (two chains to
-        // overlap), and the output layer while `h_i` is in registers.
+        // `tanh` of both candidates' unit `i` together, and the output
+        // layer while `h_i` is in registers.
         let mut units = ua.iter_mut().zip(ub.iter_mut()).zip(self.w2.as_slice());
         let (mut ra, mut rb) = match units.next() {
             Some(((d, e), &w)) => {
