@@ -31,7 +31,9 @@
 #         -> plain stable cargo.
 # Path B: otherwise -> Debian's rustc-web/cargo-web/rust-web-src (1.96) with
 #         `-Z build-std=core` (RUSTC_BOOTSTRAP=1), linked with rustup's rust-lld
-#         or Debian's ld.lld. `.ci/setup.sh` installs those packages.
+#         or Debian's ld.lld. `.ci/setup.sh` installs those packages. Being a
+#         nightly build, it also enables cgpi-core's `core-float-math` (the
+#         FPU's `sqrt`: the same bits, fewer cycles; cgpi-core/Cargo.toml).
 #
 # Prints the target directory on stdout (the last line).
 set -euo pipefail
@@ -139,6 +141,7 @@ else
   # A separate target directory: the two toolchains would invalidate each other's artifacts.
   tdir="$dir/target/build-std"
   (cd "$dir" && RUSTC=/usr/bin/rustc RUSTDOC=/usr/bin/rustdoc RUSTC_BOOTSTRAP=1 \
-      /usr/bin/cargo "${args[@]}" --target-dir "$tdir" -Z build-std=core "${tail[@]}" >&2)
+      /usr/bin/cargo "${args[@]}" --features cgpi-core/core-float-math --target-dir "$tdir" \
+      -Z build-std=core "${tail[@]}" >&2)
 fi
 echo "$tdir/$target"

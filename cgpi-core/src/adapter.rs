@@ -68,13 +68,46 @@ pub struct Scores<const N: usize> {
 /// step, `F` reranker features, `H` hidden units and `M` memory entries.
 ///
 /// Plain data and `Clone`: a simulator can clone it for counterfactual rollouts.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Adapter<const N: usize, const F: usize, const H: usize, const M: usize> {
     pub(crate) config: Config,
     pub(crate) retained: RetainedState<F, H>,
     pub(crate) memory: VerificationMemory<N, F, M>,
     pub(crate) pending: Option<Vec<Candidate<F>, N>>,
+    /// The pending step's adapted policy under `phi_t`, as `decide` evaluated
+    /// it, for `observe` (which would evaluate the same again: about 3 % of
+    /// a reference full step on the Cortex-M4, `docs/CYCLES.md`). Derived
+    /// state, like the memory's cached terms: not serialised, not compared,
+    /// and meaningful only while `pending` is `Some`; whatever writes
+    /// `pending` or `phi_t` keeps it in step (`decide`, the state import;
+    /// `observe` clears `pending`).
+    #[serde(skip, default = "PolicyEval::zero")]
+    pub(crate) pending_eval: PolicyEval<N, H>,
     pub(crate) counters: Counters,
+}
+
+// By hand, to leave out the derived `pending_eval`.
+impl<const N: usize, const F: usize, const H: usize, const M: usize> PartialEq
+    for Adapter<N, F, H, M>
+{
+    fn eq(&self, other: &Self) -> bool {
+        self.config == other.config
+            && self.retained == other.retained
+            && self.memory == other.memory
+            && self.pending == other.pending
+            && self.counters == other.counters
+    }
+}
+
+// The derive would count the skipped `pending_eval`.
+impl<const N: usize, const F: usize, const H: usize, const M: usize> MaxSize
+    for Adapter<N, F, H, M>
+{
+    const POSTCARD_MAX_SIZE: usize = Config::POSTCARD_MAX_SIZE
+        + RetainedState::<F, H>::POSTCARD_MAX_SIZE
+        + VerificationMemory::<N, F, M>::POSTCARD_MAX_SIZE
+        + <Option<Vec<Candidate<F>, N>>>::POSTCARD_MAX_SIZE
+        + Counters::POSTCARD_MAX_SIZE;
 }
 
 impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, F, H, M> {
@@ -94,6 +127,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             retained: RetainedState::initial(config.seed),
             memory: VerificationMemory::new(),
             pending: None,
+            pending_eval: PolicyEval::zero(),
             counters: Counters::default(),
         })
     }
@@ -163,6 +197,12 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
     fn score_here(&self, candidates: &[Candidate<F>]) -> Result<Scores<N>, DecideError> {
         validate_step::<N, F>(candidates)?;
         let ev = self.evaluate_at(&self.retained.params, candidates);
+        Ok(Self::scores_of(&ev))
+    }
+
+    /// The [`Scores`] of an evaluation.
+    #[inline(always)]
+    fn scores_of(ev: &PolicyEval<N, H>) -> Scores<N> {
         let mut scores = Scores {
             logits: Vec::new(),
             probs: Vec::new(),
@@ -177,22 +217,43 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             let _ = scores.logits.push(canonical(z));
             let _ = scores.probs.push(canonical(p));
         }
-        Ok(scores)
+        scores
     }
 
     /// Phase 1 (`docs/METHOD.md` §1): scores the offered candidates with the
     /// adapted policy and remembers the step until [`Adapter::observe`].
     /// A new `decide` replaces an unobserved one.
     pub fn decide(&mut self, candidates: &[Candidate<F>]) -> Result<Scores<N>, DecideError> {
-        let scores = self.score(candidates)?;
+        // On the processor's best code path (`isa`, same bits on each).
+        crate::isa::dispatch(
+            #[inline(always)]
+            || self.decide_here(candidates),
+        )
+    }
+
+    /// [`Adapter::decide`] on the code path of its caller.
+    #[inline(always)]
+    fn decide_here(&mut self, candidates: &[Candidate<F>]) -> Result<Scores<N>, DecideError> {
+        validate_step::<N, F>(candidates)?;
+        // Kept for `observe`: the same evaluation it needs of this step.
+        self.pending_eval = self.evaluate_at(&self.retained.params, candidates);
+        let scores = Self::scores_of(&self.pending_eval);
         let mut pending = Vec::new();
         for c in candidates {
-            // Cannot fail: `score` checked `candidates.len() <= N`.
+            // Cannot fail: `validate_step` checked `candidates.len() <= N`.
             let _ = pending.push(*c);
         }
         self.pending = Some(pending);
         self.counters.decisions = self.counters.decisions.wrapping_add(1);
         Ok(scores)
+    }
+
+    /// Re-evaluates the pending step under `phi_t` into `pending_eval`
+    /// (after a state import wrote `pending` or `phi_t`).
+    pub(crate) fn refresh_pending_eval(&mut self) {
+        if let Some(step) = self.pending.as_deref() {
+            self.pending_eval = self.evaluate_at(&self.retained.params, step);
+        }
     }
 
     /// Phase 2 (`docs/METHOD.md` §2–§4): credit for the executed action, at most
@@ -228,12 +289,24 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         outcome: &Outcome,
         proposed: &mut Option<RetainedState<F, H>>,
     ) -> Result<UpdateReport, ObserveError> {
-        let candidates = self
+        let (kind, grounded) = validate_outcome(
+            self.pending
+                .as_deref()
+                .ok_or(ObserveError::NoPendingDecision)?,
+            outcome,
+        )?;
+        // All checks passed: from here on nothing can fail.
+        if self
             .pending
             .as_deref()
-            .ok_or(ObserveError::NoPendingDecision)?;
-        let (kind, grounded) = validate_outcome(candidates, outcome)?;
-        // All checks passed: from here on nothing can fail.
+            .is_some_and(|p| p.len() != self.pending_eval.n)
+        {
+            // Not `decide`'s (an adapter deserialised with serde, say).
+            self.refresh_pending_eval();
+        }
+        let Some(candidates) = self.pending.as_deref() else {
+            return Err(ObserveError::NoPendingDecision); // checked above
+        };
         let mut terms = [0.0f32; M];
         let (report, mut action_log_pit) = self.assess(
             candidates,
@@ -291,14 +364,15 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         proposed: &mut Option<RetainedState<F, H>>,
     ) -> (UpdateReport, Option<f32>) {
         let cfg = &self.config;
-        let current = self.evaluate_at(&self.retained.params, candidates);
+        // `decide`'s evaluation of this step under `phi_t` (`pending_eval`).
+        let current = &self.pending_eval;
         let current_log_pit = current.log_pit().get(action).copied();
 
         // §2: credit.
         let (credit_kind, credit, enabled) = match (kind, grounded) {
             (CandidateKind::Move, Some(e)) => (
                 CreditKind::Movement,
-                self.movement_credit(candidates, &current, action, e),
+                self.movement_credit(candidates, current, action, e),
                 cfg.ablation.movement_credit,
             ),
             _ => (
@@ -337,7 +411,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
         // §3: one optimiser step on the proposal loss.
         let grad = proposal::gradient(
             &self.retained.params,
-            &current,
+            current,
             cfg,
             candidates.iter().map(|c| &c.features),
             action,

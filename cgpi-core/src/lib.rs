@@ -122,6 +122,7 @@
 //!   No rule reads them: the numerics are unchanged.
 
 #![no_std]
+#![cfg_attr(feature = "core-float-math", feature(core_float_math))]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 #![cfg_attr(

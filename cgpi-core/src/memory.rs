@@ -17,7 +17,7 @@ use nalgebra::SVector;
 use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
-use crate::policy::{log_prob, log_prob_in, Scratch};
+use crate::policy::{log_prob, log_prob_in, log_probs_grouped, Scratch, GROUPED_VERIFICATION};
 use crate::reranker::Params;
 use crate::step::Candidate;
 
@@ -108,6 +108,22 @@ crate::isa::kernel! {
         alpha: f32,
         terms: &mut [f32; M],
     ) {
+        if GROUPED_VERIFICATION {
+            // The Cortex-M: the entries' candidates four at a time
+            // (`policy::log_probs_grouped`).
+            let mut slots = terms.iter_mut().zip(entries);
+            log_probs_grouped::<N, F, H, 4, 4, _>(
+                params,
+                alpha,
+                entries.iter().map(|e| (e.pairs(), usize::from(e.action))),
+                |lp| {
+                    if let Some((t, e)) = slots.next() {
+                        *t = e.clipped_credit * lp;
+                    }
+                },
+            );
+            return;
+        }
         // One set of working arrays for the whole pass (not zeroed per entry).
         let mut scratch = Scratch::<N, H>::ZERO;
         for (t, e) in terms.iter_mut().zip(entries) {

@@ -96,11 +96,28 @@ pub fn optimizer_step_in_place<const F: usize, const H: usize>(
                             *v = beta2 * *v + (1.0 - beta2) * g * g;
                             let m_hat = *m / c1;
                             let v_hat = *v / c2;
-                            *phi -= lr * m_hat / (libm::sqrtf(v_hat) + eps);
+                            *phi -= lr * m_hat / (sqrt(v_hat) + eps);
                         }
                     }
                 },
             );
         }
+    }
+}
+
+/// IEEE `sqrt` (correctly rounded, so the same bits either way): the
+/// FPU's instruction with the `core-float-math` feature (the firmware;
+/// libm's `sqrtf` is software on the Cortex-M, 64 estimated M4 cycles a
+/// call against 14, `docs/CYCLES.md`), else libm's `sqrtf` (an instruction
+/// on x86-64 and AArch64 already).
+#[inline(always)]
+fn sqrt(x: f32) -> f32 {
+    #[cfg(feature = "core-float-math")]
+    {
+        core::f32::math::sqrt(x)
+    }
+    #[cfg(not(feature = "core-float-math"))]
+    {
+        libm::sqrtf(x)
     }
 }

@@ -111,6 +111,22 @@ pub struct PolicyEval<const N: usize, const H: usize> {
 }
 
 impl<const N: usize, const H: usize> PolicyEval<N, H> {
+    /// All zeros, `n = 0`.
+    pub fn zero() -> Self {
+        PolicyEval {
+            n: 0,
+            log_pi0: [0.0; N],
+            logits: [0.0; N],
+            log_pit: [0.0; N],
+            tanh_r: [0.0; N],
+            pit: [0.0; N],
+            forward: [Forward {
+                hidden: SVector::zeros(),
+                r: 0.0,
+            }; N],
+            drift: 0.0,
+        }
+    }
     pub fn log_pi0(&self) -> &[f32] {
         self.log_pi0.get(..self.n).unwrap_or(&[])
     }
@@ -233,28 +249,7 @@ fn adapted_logits<'a, const N: usize, const F: usize, const H: usize>(
         }
     }
     // With lanes, every lane (the loop vectorises); else only the `n` used.
-    let lanes = if SIMD_LANES { N } else { n };
-    if SIMD_LANES {
-        for (t, &rj) in out.tanh_r.iter_mut().zip(out.r.iter()) {
-            *t = math::tanh(rj);
-        }
-    } else {
-        // Two at a time (`math::tanh2`): two chains to overlap.
-        let tr = out.tanh_r.get_mut(..lanes).unwrap_or(&mut []);
-        for (t, &rj) in tr.iter_mut().zip(out.r.iter()) {
-            *t = rj;
-        }
-        math::tanh_slice(tr);
-    }
-    for ((zt, &z0), &t) in out
-        .logits
-        .iter_mut()
-        .zip(&out.base)
-        .zip(out.tanh_r.iter())
-        .take(lanes)
-    {
-        *zt = z0 + alpha * t;
-    }
+    out.finish(if SIMD_LANES { N } else { n }, alpha);
     n.min(N)
 }
 
@@ -274,6 +269,165 @@ impl<const N: usize> Logits<N> {
         tanh_r: [0.0; N],
         logits: [0.0; N],
     };
+
+    /// `tanh(r_j)` and `zt_j = z0_j + alpha tanh(r_j)` of the first `lanes`
+    /// entries, from `base` and `r`.
+    #[inline(always)]
+    fn finish(&mut self, lanes: usize, alpha: f32) {
+        if SIMD_LANES {
+            for (t, &rj) in self.tanh_r.iter_mut().zip(self.r.iter()).take(lanes) {
+                *t = math::tanh(rj);
+            }
+        } else {
+            // Two at a time (`math::tanh2`): two chains to overlap.
+            let tr = self.tanh_r.get_mut(..lanes).unwrap_or(&mut []);
+            for (t, &rj) in tr.iter_mut().zip(self.r.iter()) {
+                *t = rj;
+            }
+            math::tanh_slice(tr);
+        }
+        for ((zt, &z0), &t) in self
+            .logits
+            .iter_mut()
+            .zip(&self.base)
+            .zip(self.tanh_r.iter())
+            .take(lanes)
+        {
+            *zt = z0 + alpha * t;
+        }
+    }
+
+    /// [`log_softmax_at`] of the first `n` adapted logits, after [`Self::finish`].
+    #[inline(always)]
+    fn log_prob_at(&mut self, n: usize, alpha: f32, action: usize) -> f32 {
+        let n = n.min(N);
+        self.finish(n, alpha);
+        log_softmax_at(self.logits.get(..n).unwrap_or(&[]), action)
+    }
+}
+
+/// Whether [`log_probs_grouped`] is the verification pass: on the Cortex-M
+/// (no lanes), where four candidates at a time share each load of `W1`
+/// (`cgpi-cycles`, per full step: the reference profile 1.230 M estimated
+/// M4 cycles with pairs across the entries, 1.207 M in fours; the firmware
+/// profile's 189 k with a candidate at a time, 173 k in fours). With lanes
+/// (x86-64, AArch64) each entry is evaluated with the candidates as lanes.
+pub(crate) const GROUPED_VERIFICATION: bool = !SIMD_LANES;
+
+/// Writes `dst[i] = v` when `i` is in range.
+#[inline(always)]
+fn set(dst: &mut [f32], i: usize, v: f32) {
+    if let Some(x) = dst.get_mut(i) {
+        *x = v;
+    }
+}
+
+/// [`log_prob`] of each state of a sequence (its `(z0_j, f_j)` pairs, at
+/// most `N` used, and its action), handed to `term` in the sequence's
+/// order, the same bits as [`log_prob_in`] state by state. The hidden
+/// layer runs `G` candidates of a state at a time ([`Params::hidden_group`],
+/// tiles of `T` units: fewer loads of `W1` per candidate than a pair), the
+/// state's last `< G` in pairs ([`Params::hidden_pair`]), and a state's odd
+/// one together with the next state's first: at most one candidate of the
+/// whole pass is evaluated alone. (With a state at a time and only pairs,
+/// every odd state's last one was, `docs/CYCLES.md`.)
+#[inline]
+pub(crate) fn log_probs_grouped<
+    'a,
+    const N: usize,
+    const F: usize,
+    const H: usize,
+    const G: usize,
+    const T: usize,
+    C,
+>(
+    params: &Params<F, H>,
+    alpha: f32,
+    states: impl Iterator<Item = (C, usize)>,
+    mut term: impl FnMut(f32),
+) where
+    C: Iterator<Item = (f32, &'a SVector<f32, F>)>,
+{
+    let mut bufs = [Logits::<N>::ZERO; 2];
+    let mut group = [[0.0f32; H]; G];
+    let mut pair = [[0.0f32; H]; 2];
+    let [b0, b1] = &mut bufs;
+    // `cur` fills with the state in hand; `prev` holds a state waiting
+    // for its last candidate's `r`.
+    let (mut cur, mut prev) = (b0, b1);
+    // That last candidate: its features, its state's count and action.
+    let mut carry: Option<(&'a SVector<f32, F>, usize, usize)> = None;
+    for (candidates, action) in states {
+        let mut candidates = candidates.take(N);
+        let mut n = 0;
+        if let Some((fp, np, ap)) = carry.take() {
+            let rp = match candidates.next() {
+                Some((z0, f)) => {
+                    let [ra, rb] = params
+                        .hidden_group::<2, { crate::reranker::PAIR_TILE }>([fp, f], &mut pair);
+                    set(&mut cur.base, 0, z0);
+                    set(&mut cur.r, 0, rb);
+                    n = 1;
+                    ra
+                }
+                // An empty state (never in a well-formed memory).
+                None => params.output(&params.hidden(fp)),
+            };
+            set(&mut prev.r, np.saturating_sub(1), rp);
+            term(prev.log_prob_at(np, alpha, ap));
+        }
+        // `G` at a time while the state has them.
+        let mut f: [Option<&'a SVector<f32, F>>; G] = [None; G];
+        let mut got;
+        loop {
+            got = 0;
+            for fg in f.iter_mut() {
+                let Some((z0, fj)) = candidates.next() else {
+                    break;
+                };
+                set(&mut cur.base, n + got, z0);
+                *fg = Some(fj);
+                got += 1;
+            }
+            let Some(first) = f.first().copied().flatten() else {
+                break;
+            };
+            if got < G {
+                break;
+            }
+            let r = params.hidden_group::<G, T>(f.map(|g| g.unwrap_or(first)), &mut group);
+            for (k, &rk) in r.iter().enumerate() {
+                set(&mut cur.r, n + k, rk);
+            }
+            n += G;
+        }
+        // The rest in pairs, an odd one carried.
+        let mut rest = f.iter().flatten().take(got);
+        while let Some(&fa) = rest.next() {
+            let Some(&fb) = rest.next() else {
+                carry = Some((fa, n + 1, action));
+                break;
+            };
+            let [ra, rb] =
+                params.hidden_group::<2, { crate::reranker::PAIR_TILE }>([fa, fb], &mut pair);
+            set(&mut cur.r, n, ra);
+            set(&mut cur.r, n + 1, rb);
+            n += 2;
+        }
+        if carry.is_some() {
+            core::mem::swap(&mut cur, &mut prev);
+        } else {
+            term(cur.log_prob_at(n, alpha, action));
+        }
+    }
+    if let Some((fp, np, ap)) = carry {
+        set(
+            &mut prev.r,
+            np.saturating_sub(1),
+            params.output(&params.hidden(fp)),
+        );
+        term(prev.log_prob_at(np, alpha, ap));
+    }
 }
 
 /// The working arrays of [`log_prob_in`], made once per verification pass
@@ -316,19 +470,7 @@ fn evaluate_here<'a, const N: usize, const F: usize, const H: usize>(
     alpha: f32,
     candidates: impl Iterator<Item = (f32, &'a SVector<f32, F>)>,
 ) -> PolicyEval<N, H> {
-    let mut ev = PolicyEval {
-        n: 0,
-        log_pi0: [0.0; N],
-        logits: [0.0; N],
-        log_pit: [0.0; N],
-        tanh_r: [0.0; N],
-        pit: [0.0; N],
-        forward: [Forward {
-            hidden: SVector::zeros(),
-            r: 0.0,
-        }; N],
-        drift: 0.0,
-    };
+    let mut ev = PolicyEval::zero();
     let mut out = Logits::<N>::ZERO;
     let mut pair = [[0.0f32; H]; 2];
     let forward = &mut ev.forward;
@@ -492,6 +634,66 @@ mod tests {
         let mut big = [0.0; 2];
         log_softmax(&z, &mut big);
         assert!((big[0] - out[0]).abs() < 1e-4 && big[0].is_finite());
+    }
+
+    /// [`log_probs_grouped`] (the Cortex-M's verification pass) against
+    /// [`log_prob`] a state at a time, bit for bit: states of 0 to 9
+    /// candidates (a group, pairs, an odd one carried into the next state,
+    /// an empty state between), with whole tiles (`H = 16`) and a partial
+    /// one (`H = 6`).
+    #[test]
+    fn grouped_states_have_the_bits_of_one_state_at_a_time() {
+        fn check<const F: usize, const H: usize>() {
+            let mut params = Params::<F, H>::initial(3);
+            let mut k = 0.0f32;
+            for part in params.parts_mut() {
+                for x in part.iter_mut() {
+                    k += 1.0;
+                    *x = 0.8 * libm::sinf(0.37 * k);
+                }
+            }
+            let counts = [3usize, 1, 4, 0, 5, 2, 9, 1, 1, 7, 8, 6];
+            let mut states = [[(0.0f32, SVector::<f32, F>::zeros()); 9]; 12];
+            for (s, state) in states.iter_mut().enumerate() {
+                for (j, (z0, f)) in state.iter_mut().enumerate() {
+                    *z0 = libm::cosf((s * 9 + j) as f32);
+                    for (i, x) in f.iter_mut().enumerate() {
+                        *x = libm::sinf((s * 31 + j * 7 + i) as f32);
+                    }
+                }
+            }
+            let action = |s: usize| (s * 5) % counts[s].max(1);
+            let alpha = 1.5;
+            let mut got = [f32::INFINITY; 12];
+            let mut slots = got.iter_mut();
+            log_probs_grouped::<9, F, H, 4, 4, _>(
+                &params,
+                alpha,
+                states
+                    .iter()
+                    .zip(counts)
+                    .enumerate()
+                    .map(|(s, (st, n))| (st.iter().take(n).map(|(z, f)| (*z, f)), action(s))),
+                |lp| *slots.next().unwrap() = lp,
+            );
+            assert!(slots.next().is_none(), "one term per state");
+            for (s, (st, n)) in states.iter().zip(counts).enumerate() {
+                let want = log_prob::<9, F, H>(
+                    &params,
+                    alpha,
+                    st.iter().take(n).map(|(z, f)| (*z, f)),
+                    action(s),
+                );
+                if n == 0 {
+                    assert!(want.is_nan() && got[s].is_nan());
+                } else {
+                    assert!(want.is_finite() && want <= 0.0);
+                    assert_eq!(got[s].to_bits(), want.to_bits(), "state {s}, H = {H}");
+                }
+            }
+        }
+        check::<5, 16>();
+        check::<3, 6>();
     }
 
     #[test]

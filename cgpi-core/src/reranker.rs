@@ -243,6 +243,86 @@ impl<const F: usize, const H: usize> Params<F, H> {
         [ra + self.b2, rb + self.b2]
     }
 
+    /// [`Params::hidden_pair`] of `G` candidates (`G` even) in tiles of `T`
+    /// hidden units: each `W1` element of a tile is loaded once for all `G`
+    /// candidates, each feature once per tile. The same bits: each `u_k`
+    /// still sums its columns in order, then `+ b1_k`, and each `r` sums
+    /// `w2_0 h_0` first, then `+ w2_i h_i` for each `i`, then `+ b2`.
+    #[inline]
+    pub(crate) fn hidden_group<const G: usize, const T: usize>(
+        &self,
+        fs: [&SVector<f32, F>; G],
+        u: &mut [[f32; H]; G],
+    ) -> [f32; G] {
+        const { assert!(G.is_multiple_of(2) && T > 0) };
+        let w1 = self.w1.as_slice();
+        for t in 0..H.div_ceil(T) {
+            // The last tile is partial when `T` does not divide `H`.
+            let (lo, hi) = (t * T, if t * T + T < H { t * T + T } else { H });
+            // Local accumulators (registers): candidate by unit.
+            let mut s = [[0.0f32; T]; G];
+            for j in 0..F {
+                // The tile's column and the candidates' feature `j` first.
+                // Constant-length (a copy of `hi - lo` elements was a
+                // `memcpy` call): a partial tile's extra lanes are zeros.
+                let w: [f32; T] = core::array::from_fn(|k| {
+                    if lo + k < hi {
+                        w1.get(j * H + lo + k).copied().unwrap_or(0.0)
+                    } else {
+                        0.0
+                    }
+                });
+                let mut x = [0.0f32; G];
+                for (xc, f) in x.iter_mut().zip(&fs) {
+                    *xc = f.as_slice().get(j).copied().unwrap_or(0.0);
+                }
+                if j == 0 {
+                    for (sc, &x) in s.iter_mut().zip(&x) {
+                        for (a, &w) in sc.iter_mut().zip(&w) {
+                            *a = w * x;
+                        }
+                    }
+                } else {
+                    for (sc, &x) in s.iter_mut().zip(&x) {
+                        for (a, &w) in sc.iter_mut().zip(&w) {
+                            *a += w * x;
+                        }
+                    }
+                }
+            }
+            // `u + b1`.
+            let bias = self.b1.as_slice().get(lo..hi).unwrap_or(&[]);
+            for (uc, sc) in u.iter_mut().zip(&s) {
+                let tile = uc.get_mut(lo..hi).unwrap_or(&mut []);
+                for ((d, &a), &c) in tile.iter_mut().zip(sc).zip(bias) {
+                    *d = a + c;
+                }
+            }
+        }
+        // `tanh` of unit `i` of two candidates together, and the output
+        // layer while `h_i` is in registers.
+        let mut r = [0.0f32; G];
+        for (uu, rr) in u.chunks_exact_mut(2).zip(r.chunks_exact_mut(2)) {
+            if let ([ua, ub], [ra, rb]) = (uu, rr) {
+                let mut units = ua.iter().zip(ub.iter()).zip(self.w2.as_slice());
+                // `h` is not stored: verification needs only `r`.
+                if let Some(((&d, &e), &w)) = units.next() {
+                    let (hd, he) = crate::math::tanh2(d, e);
+                    (*ra, *rb) = (w * hd, w * he);
+                }
+                for ((&d, &e), &w) in units {
+                    let (hd, he) = crate::math::tanh2(d, e);
+                    *ra += w * hd;
+                    *rb += w * he;
+                }
+            }
+        }
+        for rc in r.iter_mut() {
+            *rc += self.b2;
+        }
+        r
+    }
+
     /// `r = (((w2_0 h_0 + w2_1 h_1) + ...) + w2_{H-1} h_{H-1}) + b2`, the
     /// second half of [`Params::forward`].
     #[inline]

@@ -231,7 +231,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
     /// After the blob's last byte: the verdict. Ending a Check pass, its
     /// refusal, if any: [`StateError::Checksum`] if the blob's check fails,
     /// else the first failed part's. Ending an Apply pass, recomputes the
-    /// memory's cached terms of `J(phi_t)`.
+    /// memory's cached terms of `J(phi_t)` and the pending step's evaluation.
     pub fn finish(&mut self, adapter: &mut Adapter<N, F, H, M>) -> Result<(), StateError> {
         if self.pass == ImportPass::Apply {
             if !self.complete() {
@@ -240,6 +240,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> StateImport
             adapter
                 .memory
                 .refresh_terms(&adapter.retained.params, adapter.config.alpha);
+            adapter.refresh_pending_eval();
             return Ok(());
         }
         if self.pos < self.total {

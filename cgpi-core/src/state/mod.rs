@@ -218,6 +218,7 @@ impl<const N: usize, const F: usize, const H: usize, const M: usize> Adapter<N, 
             retained: crate::adapter::RetainedState::initial(0),
             memory: VerificationMemory::new(),
             pending: None,
+            pending_eval: crate::policy::PolicyEval::zero(),
             counters: Counters::default(),
         };
         adapter.import_state(bytes)?;
