@@ -29,20 +29,26 @@ mod budget {
     /// instructions: measured 166 313, budget that plus about 5 %. With the
     /// branch-free `tanh` and its range test (numerics unchanged): 128 836
     /// instructions, 200 404 estimated cycles; budget that plus about 5 %.
+    /// With the verification four candidates at a time and `decide`'s
+    /// evaluation kept for `observe`: 117 325 instructions, 173 227
+    /// estimated cycles; budget that plus about 5 %.
     /// Instructions are budgeted, cycles are the target (`cgpi-cycles`).
-    pub const FIRMWARE_FULL_STEP: u64 = 136_000;
+    pub const FIRMWARE_FULL_STEP: u64 = 124_000;
     /// Firmware profile, mean step over the 400-step stream. Issue 8's
     /// target 40 000 (met: 39 571); measured 44 864 with `vmul` + `vadd`,
-    /// 35 851 with the branch-free `tanh`.
-    pub const FIRMWARE_MEAN_STEP: u64 = 38_000;
+    /// 35 851 with the branch-free `tanh`, 29 840 with `decide`'s
+    /// evaluation kept for `observe`.
+    pub const FIRMWARE_MEAN_STEP: u64 = 31_500;
     /// Reference dims, full step. Issue 8's target 1 000 000 (met: 948 290);
     /// measured 1 100 831 with `vmul` + `vadd` (1 919 792 -> 1 735 837
     /// estimated Cortex-M4 cycles); 1 008 056 with the hidden layer two
     /// candidates at a time (1 453 988 estimated cycles); 898 923 with the
     /// branch-free `tanh`, its range test, the output layer inside the
     /// paired hidden layer and reused verification arrays (1 255 516
+    /// estimated cycles); 850 962 with the verification four candidates at
+    /// a time, `decide`'s evaluation kept and the FPU's `sqrt` (1 160 674
     /// estimated cycles).
-    pub const REFERENCE_FULL_STEP: u64 = 945_000;
+    pub const REFERENCE_FULL_STEP: u64 = 895_000;
     /// Firmware RAM: static (.data + .bss + .uninit of cgpi-fw) + the
     /// painted stack high-water of the same image after boot and serving
     /// (session, steps, Stats, GetState, PutState, refused input), read
