@@ -327,7 +327,8 @@ fn set(dst: &mut [f32], i: usize, v: f32) {
 /// order, the same bits as [`log_prob_in`] state by state. The hidden
 /// layer runs `G` candidates of a state at a time ([`Params::hidden_group`],
 /// tiles of `T` units: fewer loads of `W1` per candidate than a pair), the
-/// state's last `< G` in pairs ([`Params::hidden_pair`]), and a state's odd
+/// state's last `< G` in pairs (the same function, two candidates in tiles
+/// of [`PAIR_TILE`](crate::reranker::PAIR_TILE)), and a state's odd
 /// one together with the next state's first: at most one candidate of the
 /// whole pass is evaluated alone. (With a state at a time and only pairs,
 /// every odd state's last one was, `docs/CYCLES.md`.)
