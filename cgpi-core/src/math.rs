@@ -35,9 +35,85 @@ const INV_LN2: f32 = f32::from_bits(0x3fb8_aa3b);
 const EXP_P1: f32 = f32::from_bits(0x3e2a_aa8f);
 const EXP_P2: f32 = f32::from_bits(0xbb35_5215);
 
+/// `|x|`'s bits where [`exp_kernel`] is the answer: `2^-14 < |x| < 86`.
+const EXP_KERNEL_LO: u32 = 0x3900_0001;
+const EXP_KERNEL_END: u32 = 0x42ac_0000; // 86.0
+
+/// Which form [`exp`] takes: on the Cortex-M (and the other 32-bit cores)
+/// one integer range test, then [`exp_kernel`] without a branch, the rest
+/// out of line; with vector units (x86-64, AArch64) [`exp_full`] as it is,
+/// which the compiler vectorises over a chunk. The same bits (unit-tested).
+const EXP_BY_RANGE_TEST: bool = !TANH_BY_SELECTION;
+
 /// `e^x`.
 #[inline]
 pub fn exp(x: f32) -> f32 {
+    if !EXP_BY_RANGE_TEST {
+        exp_full(x)
+    } else if exp_in_kernel_range(x) {
+        exp_kernel(x)
+    } else {
+        exp_outside(x)
+    }
+}
+
+/// `(e^a, e^b)`, the bits of [`exp`]: on the Cortex-M one test for both,
+/// then both kernels, two independent chains for the processor to overlap
+/// (each kernel alone is one dependent chain, stalling on itself).
+#[inline]
+pub fn exp2(a: f32, b: f32) -> (f32, f32) {
+    if EXP_BY_RANGE_TEST && exp_in_kernel_range(a) & exp_in_kernel_range(b) {
+        (exp_kernel(a), exp_kernel(b))
+    } else {
+        (exp(a), exp(b))
+    }
+}
+
+/// `2^-14 < |x| < 86` (false for NaN), on the bits.
+#[inline(always)]
+fn exp_in_kernel_range(x: f32) -> bool {
+    (x.to_bits() << 1).wrapping_sub(EXP_KERNEL_LO << 1) < (EXP_KERNEL_END - EXP_KERNEL_LO) << 1
+}
+
+#[cold]
+#[inline(never)]
+fn exp_outside(x: f32) -> f32 {
+    exp_full(x)
+}
+
+/// [`exp_full`] for `2^-14 < |x| < 86`, the same bits with its branches
+/// made selections: there no edge applies, the reduction's `k` is chosen
+/// from the same three cases (`k = 0` gives `hi = x - 0 = x` and
+/// `lo = 0 * ln2_lo = +0`, [`exp_full`]'s `(0, x, 0.0)`), and `|k| <= 124`
+/// needs no care in the scaling.
+#[inline(always)]
+fn exp_kernel(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let abs = bits & 0x7fff_ffff;
+    // `t - 0.5` for negative `x` is `t + (-0.5)`: `0.5` with `x`'s sign.
+    let half = f32::from_bits(0x3f00_0000 | (bits & 0x8000_0000));
+    let rounded = (INV_LN2 * x + half) as i32;
+    let one = ((bits as i32) >> 31) | 1; // -1 or 1, the sign of `x`
+    let k = if abs > 0x3f85_1592 {
+        rounded
+    } else if abs > 0x3eb1_7218 {
+        one
+    } else {
+        0
+    };
+    let kf = k as f32;
+    let hi = x - kf * EXP_LN2_HI;
+    let lo = kf * EXP_LN2_LO;
+    let r = hi - lo;
+    let rr = r * r;
+    let c = r - rr * (EXP_P1 + rr * EXP_P2);
+    let y = 1.0 + (((r * c) / (2.0 - c) - lo) + hi);
+    y * pow2(k)
+}
+
+/// `e^x`, every input: the edges, then the reduction and the kernel.
+#[inline]
+fn exp_full(x: f32) -> f32 {
     let bits = x.to_bits();
     let negative = bits >> 31 != 0;
     let abs = bits & 0x7fff_ffff;
@@ -213,8 +289,9 @@ fn tanh_branch(x: f32, t: f32) -> f32 {
 /// `TANH_TINY <= |x| <= TANH_CLAMP` (false for NaN), on the bits.
 #[inline(always)]
 fn tanh_in_range(x: f32) -> bool {
-    let b = x.to_bits() & 0x7fff_ffff;
-    b.wrapping_sub(TANH_TINY_BITS) <= TANH_CLAMP_BITS - TANH_TINY_BITS
+    // The bits shifted left by one drop the sign: `2 |x|` in the bits'
+    // order, and one shifted-operand addition and a compare test the range.
+    (x.to_bits() << 1).wrapping_sub(TANH_TINY_BITS << 1) <= (TANH_CLAMP_BITS - TANH_TINY_BITS) << 1
 }
 
 #[cold]
@@ -349,5 +426,51 @@ mod tests {
             checked += 1;
         }
         assert!(checked > 1_000_000);
+    }
+
+    /// Both forms of [`exp`] over `bits`, each sign: the Cortex-M's range
+    /// test with [`exp_kernel`] and the edges out of line, against
+    /// [`exp_full`] (what x86-64 and AArch64 compile).
+    fn exp_forms_agree(bits: impl Iterator<Item = u32>) -> usize {
+        let mut checked = 0;
+        for x in bits.map(f32::from_bits).flat_map(|x| [x, -x]) {
+            let want = exp_full(x).to_bits();
+            let got = if exp_in_kernel_range(x) {
+                exp_kernel(x)
+            } else {
+                exp_outside(x)
+            };
+            assert_eq!(got.to_bits(), want, "{x:e}");
+            assert_eq!(exp(x).to_bits(), want, "{x:e}");
+            let (a, b) = exp2(x, -x);
+            assert_eq!((a.to_bits(), b.to_bits()), (want, exp_full(-x).to_bits()));
+            checked += 1;
+        }
+        checked
+    }
+
+    #[test]
+    fn exp_kernel_has_the_bits_of_the_full_exp() {
+        // 64 patterns either side of each threshold of both forms.
+        let edges = [
+            0x3900_0000u32,
+            0x3eb1_7218,
+            0x3f85_1592,
+            EXP_KERNEL_END,
+            0x42ae_ac50,
+        ]
+        .into_iter()
+        .flat_map(|c| (c - 64)..(c + 64));
+        let specials = [0u32, 1, 0x0080_0000, 0x7f7f_ffff, 0x7f80_0000, 0x7fc0_0000];
+        let sweep = (0..0x7f80_0000u32).step_by(1021);
+        assert!(exp_forms_agree(edges.chain(specials).chain(sweep)) > 4_000_000);
+    }
+
+    /// Every pattern (`cargo test --release -p cgpi-core --lib exp_kernel --
+    /// --ignored`, about 20 s).
+    #[test]
+    #[ignore]
+    fn exp_kernel_has_the_bits_of_the_full_exp_everywhere() {
+        assert_eq!(exp_forms_agree(0..=0x7fff_ffffu32), 1 << 32);
     }
 }

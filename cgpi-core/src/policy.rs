@@ -56,6 +56,21 @@ fn log_sum_exp(z: &[f32]) -> f32 {
         .iter()
         .fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m });
     let mut sum = 0.0f32;
+    if !SIMD_LANES {
+        // A scalar FPU: the exponentials two at a time (`math::exp2`), the
+        // sum still in index order.
+        let mut pairs = z.chunks_exact(2);
+        for p in &mut pairs {
+            if let [a, b] = p {
+                let (ea, eb) = math::exp2(a - max, b - max);
+                sum = sum + ea + eb;
+            }
+        }
+        for &x in pairs.remainder() {
+            sum += math::exp(x - max);
+        }
+        return max + math::log(sum);
+    }
     let mut e = [0.0f32; EXP_CHUNK];
     for zc in z.chunks(EXP_CHUNK) {
         for (o, &x) in e.iter_mut().zip(zc) {

@@ -301,16 +301,26 @@ impl<const F: usize, const H: usize> Params<F, H> {
         }
         // `tanh` of unit `i` of two candidates together, and the output
         // layer while `h_i` is in registers.
-        let mut r = [0.0f32; G];
+        // `-0.0 + y` is `y` for every `y` (`+0.0 + -0.0` would be `+0.0`), so
+        // starting the sums at `-0.0` gives `w2_0 h_0` first, unpeeled.
+        let mut r = [-0.0f32; G];
         for (uu, rr) in u.chunks_exact_mut(2).zip(r.chunks_exact_mut(2)) {
             if let ([ua, ub], [ra, rb]) = (uu, rr) {
-                let mut units = ua.iter().zip(ub.iter()).zip(self.w2.as_slice());
                 // `h` is not stored: verification needs only `r`.
-                if let Some(((&d, &e), &w)) = units.next() {
-                    let (hd, he) = crate::math::tanh2(d, e);
-                    (*ra, *rb) = (w * hd, w * he);
+                let mut units = ua
+                    .chunks_exact(4)
+                    .zip(ub.chunks_exact(4))
+                    .zip(self.w2.as_slice().chunks_exact(4));
+                for ((d, e), w) in &mut units {
+                    for ((&d, &e), &w) in d.iter().zip(e).zip(w) {
+                        let (hd, he) = crate::math::tanh2(d, e);
+                        *ra += w * hd;
+                        *rb += w * he;
+                    }
                 }
-                for ((&d, &e), &w) in units {
+                let rest = ua.chunks_exact(4).remainder().iter();
+                let rest = rest.zip(ub.chunks_exact(4).remainder());
+                for ((&d, &e), &w) in rest.zip(self.w2.as_slice().chunks_exact(4).remainder()) {
                     let (hd, he) = crate::math::tanh2(d, e);
                     *ra += w * hd;
                     *rb += w * he;

@@ -28,6 +28,8 @@
 
 pub mod board;
 pub mod boot;
+#[cfg(all(target_arch = "arm", target_feature = "thumb2"))]
+mod mem;
 pub mod stack;
 
 /// `singleton!(: T = expr)`: a `&'static mut T` the first time this call

@@ -31,14 +31,18 @@ mod budget {
     /// instructions, 200 404 estimated cycles; budget that plus about 5 %.
     /// With the verification four candidates at a time and `decide`'s
     /// evaluation kept for `observe`: 117 325 instructions, 173 227
-    /// estimated cycles; budget that plus about 5 %.
+    /// estimated cycles; budget that plus about 5 %. With the `tanh` range
+    /// test on the shifted bits, the output loop four units at a time, the
+    /// firmware's block `memcpy` and the exponentials in pairs: 109 432
+    /// instructions, 164 244 estimated cycles; budget that plus about 5 %.
     /// Instructions are budgeted, cycles are the target (`cgpi-cycles`).
-    pub const FIRMWARE_FULL_STEP: u64 = 124_000;
+    pub const FIRMWARE_FULL_STEP: u64 = 115_000;
     /// Firmware profile, mean step over the 400-step stream. Issue 8's
     /// target 40 000 (met: 39 571); measured 44 864 with `vmul` + `vadd`,
     /// 35 851 with the branch-free `tanh`, 29 840 with `decide`'s
-    /// evaluation kept for `observe`.
-    pub const FIRMWARE_MEAN_STEP: u64 = 31_500;
+    /// evaluation kept for `observe`, 26 059 with the block `memcpy` and
+    /// the exponentials in pairs.
+    pub const FIRMWARE_MEAN_STEP: u64 = 27_500;
     /// Reference dims, full step. Issue 8's target 1 000 000 (met: 948 290);
     /// measured 1 100 831 with `vmul` + `vadd` (1 919 792 -> 1 735 837
     /// estimated Cortex-M4 cycles); 1 008 056 with the hidden layer two
@@ -47,8 +51,10 @@ mod budget {
     /// paired hidden layer and reused verification arrays (1 255 516
     /// estimated cycles); 850 962 with the verification four candidates at
     /// a time, `decide`'s evaluation kept and the FPU's `sqrt` (1 160 674
-    /// estimated cycles).
-    pub const REFERENCE_FULL_STEP: u64 = 895_000;
+    /// estimated cycles); 812 297 with the `tanh` range test on the shifted
+    /// bits, the output loop four units at a time, the firmware's block
+    /// `memcpy` and the exponentials in pairs (1 111 037 estimated cycles).
+    pub const REFERENCE_FULL_STEP: u64 = 855_000;
     /// Firmware RAM: static (.data + .bss + .uninit of cgpi-fw) + the
     /// painted stack high-water of the same image after boot and serving
     /// (session, steps, Stats, GetState, PutState, refused input), read
