@@ -467,7 +467,7 @@ mod tests {
     }
 
     /// Every pattern (`cargo test --release -p cgpi-core --lib exp_kernel --
-    /// --ignored`, about 20 s).
+    /// --ignored`, 26 s measured).
     #[test]
     #[ignore]
     fn exp_kernel_has_the_bits_of_the_full_exp_everywhere() {

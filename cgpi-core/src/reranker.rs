@@ -307,23 +307,27 @@ impl<const F: usize, const H: usize> Params<F, H> {
         for (uu, rr) in u.chunks_exact_mut(2).zip(r.chunks_exact_mut(2)) {
             if let ([ua, ub], [ra, rb]) = (uu, rr) {
                 // `h` is not stored: verification needs only `r`.
-                let mut units = ua
-                    .chunks_exact(4)
-                    .zip(ub.chunks_exact(4))
-                    .zip(self.w2.as_slice().chunks_exact(4));
-                for ((d, e), w) in &mut units {
-                    for ((&d, &e), &w) in d.iter().zip(e).zip(w) {
-                        let (hd, he) = crate::math::tanh2(d, e);
-                        *ra += w * hd;
-                        *rb += w * he;
-                    }
-                }
-                let rest = ua.chunks_exact(4).remainder().iter();
-                let rest = rest.zip(ub.chunks_exact(4).remainder());
-                for ((&d, &e), &w) in rest.zip(self.w2.as_slice().chunks_exact(4).remainder()) {
+                let mut unit = |(&d, &e): (&f32, &f32), &w: &f32| {
                     let (hd, he) = crate::math::tanh2(d, e);
                     *ra += w * hd;
                     *rb += w * he;
+                };
+                // Four units per iteration: the loop's own instructions once
+                // per four `tanh` pairs (`docs/CYCLES.md`, about 14 k estimated M4
+                // cycles per reference full step with the `-0.0` start).
+                let (ua4, ub4, w4) = (
+                    ua.chunks_exact(4),
+                    ub.chunks_exact(4),
+                    self.w2.as_slice().chunks_exact(4),
+                );
+                let rest = (ua4.remainder(), ub4.remainder(), w4.remainder());
+                for ((d, e), w) in ua4.zip(ub4).zip(w4) {
+                    for (de, w) in d.iter().zip(e).zip(w) {
+                        unit(de, w);
+                    }
+                }
+                for (de, w) in rest.0.iter().zip(rest.1).zip(rest.2) {
+                    unit(de, w);
                 }
             }
         }

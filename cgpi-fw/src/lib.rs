@@ -12,6 +12,9 @@
 //! * [`boot`]: the boot counter reported in `Info::boot`, kept in RAM that
 //!   a warm reset does not clear.
 //! * [`stack`]: stack painting, to measure the stack high-water mark.
+//! * `mem` (Thumb-2 cores only): the run-time ABI's aligned `memcpy` and
+//!   `memclr` in 32-byte blocks, replacing `compiler_builtins`' weak
+//!   word-at-a-time ones (the firmware's only hand-written assembly).
 //!
 //! The benchmark's step stream is the `cgpi-stream` crate, which the host
 //! tests depend on too, to reproduce the device's results.

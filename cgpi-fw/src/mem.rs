@@ -19,8 +19,9 @@
 //! and golden replays, `tests/tests/firmware_bench.rs`, `boards.rs`).
 //!
 //! The calling convention is the base procedure call standard: arguments
-//! in `r0`-`r2`, `r0`-`r3`, `r12`, `lr` and the flags may be changed, and
-//! `r4`-`r7` are saved and restored. `ldm`/`stm` of several registers are
+//! in `r0`-`r2`; `r0`-`r3`, `r12` and the flags may be changed; `r4`-`r8`
+//! and `lr` (the block's other registers) are pushed and popped around the
+//! block loop. `ldm`/`stm` of several registers are
 //! interruptible and continuable on M-profile cores (ARMv7-M ARM, B1.5.10),
 //! so the blocks do not lengthen interrupt latency.
 
